@@ -1,0 +1,54 @@
+"""AgcPlant.fmu: the pump-controlled AGC cylinder as an FMI 2.0 Co-Simulation slave.
+
+Registration only: the equations are in :mod:`fmu_plant.physics`, the FMI state machine and
+checks in :mod:`fmu_common.slave`. Ports, units and parameters follow ``INTERFACE.md``.
+"""
+from fmu_common.slave import GuardedSlave as Fmi2Slave  # the binary looks for "(Fmi2Slave):"
+from fmu_common.variables import Var
+from fmu_plant import physics
+
+
+class AgcPlant(Fmi2Slave):
+    """Pump-controlled hydraulic AGC cylinder with asymmetric dead zone and LuGre friction."""
+
+    description = ("Pump-controlled hydraulic AGC cylinder of an electrode rolling mill: dead "
+                   "zone, servo pump, compressible oil column with leakage, LuGre friction "
+                   "(Qiu et al., Actuators 2025, 14, 618)")
+    PARAMETERS = physics.PARAMETERS
+    INPUTS = (
+        Var("v", "V", 0.0, "Drive command voltage, the dead-zone input v(t)"),
+        Var("F_load", "N", 0.0, "External load force on the piston, opposing extension "
+                                "(rolling force)"),
+    )
+    INPUT_LIMITS = {"v": 1e3, "F_load": 1e9}
+    OUTPUTS = (
+        Var("x", "m", 0.0, "Piston displacement x_c (state x1)"),
+        Var("xdot", "m/s", 0.0, "Piston velocity (state x2)"),
+        Var("p_L", "Pa", 0.0, "Load pressure; x3 = p_L*A_c/m_c"),
+        Var("F_f", "N", 0.0, "LuGre friction force"),
+        Var("z", "m", 0.0, "LuGre mean bristle deflection"),
+        Var("u", "V", 0.0, "Dead-zone output u(t) = DZ(v)"),
+        Var("q_L", "m3/s", 0.0, "Pump load flow D_p*K_m*u"),
+    )
+
+    def validate(self):
+        return physics.validate_parameters(self._parameters())
+
+    def _parameters(self):
+        return {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
+
+    def initialize(self):
+        self.params = self._parameters()
+        self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
+
+    def after_restore(self):
+        self.params = self._parameters()
+
+    def step(self, current_time, step_size):
+        state = (self.x, self.xdot, self.p_L, self.z)
+        self._publish(physics.advance(state, (self.v, self.F_load), step_size, self.params))
+
+    def _publish(self, state):
+        outputs = physics.outputs(0.0, state, (self.v, self.F_load), self.params)
+        for name, value in outputs.items():
+            setattr(self, name, value)

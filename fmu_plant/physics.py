@@ -1,0 +1,293 @@
+r"""Physics of the pump-controlled AGC cylinder (Qiu et al., Actuators 2025, 14, 618, Section 2).
+
+Plain functions of floats, free of FMI, in the ``f(t, x, u, params)`` style of python-control.
+State ``x = (x_c, xdot, p_L, z)``: piston displacement, velocity, load pressure and LuGre mean
+bristle deflection. Inputs ``u = (v, F_load)``: drive command voltage and external load force.
+
+Equations as implemented (signs re-derived from the physics; the PDF text lost them):
+
+Asymmetric dead zone (servo drive), with slopes ``m_r, m_l > 0`` and break points
+``b_l <= 0 <= b_r``::
+
+    u = m_r (v - b_r)   for v >= b_r
+    u = 0               for b_l < v < b_r
+    u = m_l (v - b_l)   for v <= b_l
+
+Servo pump flow: ``q_L = D_p K_m u`` (``K_m`` in rev/(s.V), ``D_p`` in m3/rev).
+
+Flow continuity of the two chambers (paper eq. 4, ``C_t`` the total leakage)::
+
+    q_L = A_c xdot + C_t p_L + V_t/(4 beta_e) dp_L/dt
+    =>  dp_L/dt = 4 beta_e / V_t (q_L - A_c xdot - C_t p_L)
+
+Force balance (paper eq. 5 with the rolling load added; ``F_load > 0`` opposes extension)::
+
+    m_c d(xdot)/dt = A_c p_L - F_f - F_load
+
+LuGre friction with a Stribeck curve (paper eq. 6)::
+
+    g(w)  = (F_c + (F_s - F_c) exp(-|w/v_s|^n)) / sigma0        [m]
+    dz/dt = xdot - |xdot| / g(xdot) * z
+    F_f   = sigma0 z + sigma1 dz/dt + sigma2 xdot
+
+so that at constant velocity ``z -> g(xdot) sign(xdot)`` and
+``F_f -> (F_c + (F_s - F_c) exp(-|xdot/v_s|^n)) sign(xdot) + sigma2 xdot``.
+
+In the paper's state-space form (eq. 7), with ``x3 = A_c p_L / m_c``::
+
+    x3' = alpha1 u - alpha2 x2 - alpha3 x3,
+    alpha1 = 4 beta_e A_c D_p K_m / (m_c V_t),  alpha2 = 4 beta_e A_c^2 / (m_c V_t),
+    alpha3 = 4 beta_e C_t / V_t.
+
+The oil column is a spring of stiffness ``4 beta_e A_c^2 / V_t`` (9.07e9 N/m) on the mass
+``m_c``: a lightly damped mode at ``sqrt(alpha2)`` = 2129 rad/s (339 Hz). Integration is
+therefore fixed-step RK4 on plain floats with steps no larger than ``max_substep``
+(:func:`advance`), the right-hand side written inline: 5-20x faster per step than numpy or
+``solve_ivp`` would be inside a 1 ms communication step.
+"""
+from __future__ import annotations
+
+import math
+
+from fmu_common.variables import Var, check_parameters, defaults
+
+#: Plant parameters: name, unit, default, description, physical domain (INTERFACE.md).
+PARAMETERS = (
+    Var("V_t", "m3", 3.96739e-3, "Total compressed oil volume (paper Table 1)", "positive"),
+    Var("A_c", "m2", 0.113354, "Effective piston area, 380 mm bore (paper Table 1)", "positive"),
+    Var("m_c", "kg", 2000.0, "Mass referred to the piston (paper Table 1)", "positive"),
+    Var("C_t", "m3/(s.Pa)", 9e-11, "Total leakage coefficient (paper Table 1)", "nonnegative"),
+    Var("beta_e", "Pa", 7e8, "Effective bulk modulus of the oil (paper Table 1)", "positive"),
+    Var("K_m", "1/(s.V)", 5.0, "Servo motor gain, 300 rpm/V as rev/(s.V) (paper Table 1)",
+        "positive"),
+    Var("D_p", "m3", 1.9e-5, "Pump displacement per revolution, 19 ml (paper Table 1)",
+        "positive"),
+    Var("sigma0", "N/m", 5.0e8, "LuGre bristle stiffness (assumed: F_c/sigma0 = 5 um)",
+        "positive"),
+    Var("sigma1", "N.s/m", 3.0e5, "LuGre bristle damping (assumed, below the passivity bound)",
+        "nonnegative"),
+    Var("sigma2", "N.s/m", 3.45e4, "Viscous friction; Table 1 B_c read as kN.s/mm",
+        "nonnegative"),
+    Var("F_c", "N", 2500.0, "Coulomb friction force (assumed)", "positive"),
+    Var("F_s", "N", 3500.0, "Static (break-away) friction force (assumed, 1.4 F_c)", "positive"),
+    Var("v_s", "m/s", 2.0e-3, "Stribeck velocity (assumed)", "positive"),
+    Var("stribeck_exponent", "1", 2.0, "Stribeck shape exponent (assumed: Gaussian)", "positive"),
+    Var("m_r", "1", 1.00, "Dead-zone slope for v >= b_r (assumed)", "positive"),
+    Var("m_l", "1", 0.95, "Dead-zone slope for v <= b_l (assumed)", "positive"),
+    Var("b_r", "V", 0.25, "Dead-zone right break point, >= 0 (assumed)", "nonnegative"),
+    Var("b_l", "V", -0.30, "Dead-zone left break point, <= 0 (assumed)", "nonpositive"),
+    Var("x_start", "m", 0.0, "Initial piston displacement"),
+    Var("xdot_start", "m/s", 0.0, "Initial piston velocity"),
+    Var("p_L_start", "Pa", 0.0, "Initial load pressure"),
+    Var("z_start", "m", 0.0, "Initial LuGre bristle deflection"),
+    Var("max_substep", "s", 2e-4, "Largest internal RK4 step inside one communication step",
+        "positive"),
+)
+
+DEFAULTS = defaults(PARAMETERS)
+
+#: Order of the state vector used by :func:`derivatives` and :func:`advance`.
+STATE_NAMES = ("x", "xdot", "p_L", "z")
+INPUT_NAMES = ("v", "F_load")
+
+
+def validate_parameters(params) -> list[str]:
+    """Every physically impossible value in ``params``, as messages naming the variable.
+
+    Checks each domain of :data:`PARAMETERS`, then ``F_s >= F_c`` (the Stribeck curve falls
+    from static to Coulomb friction).
+    """
+    errors = check_parameters(PARAMETERS, params)
+    if not errors and params["F_s"] < params["F_c"]:
+        errors.append(f"F_s = {params['F_s']!r} must be >= F_c = {params['F_c']!r}")
+    return errors
+
+
+def dead_zone(v, m_r, m_l, b_r, b_l):
+    """Asymmetric dead zone ``u = DZ(v)`` of the servo drive (see module docstring)."""
+    if v >= b_r:
+        return m_r * (v - b_r)
+    if v <= b_l:
+        return m_l * (v - b_l)
+    return 0.0
+
+
+def stribeck_force(w, F_c, F_s, v_s, exponent):
+    """Steady sliding friction magnitude ``F_c + (F_s - F_c) exp(-|w/v_s|^n)`` [N]."""
+    return F_c + (F_s - F_c) * math.exp(-abs(w / v_s) ** exponent)
+
+
+def bristle_rate(xdot, z, params):
+    """LuGre ``dz/dt = xdot - |xdot| sigma0 z / stribeck_force(xdot)``."""
+    g_sigma0 = stribeck_force(xdot, params["F_c"], params["F_s"], params["v_s"],
+                              params["stribeck_exponent"])
+    return xdot - abs(xdot) * params["sigma0"] * z / g_sigma0
+
+
+def friction_force(xdot, z, params):
+    """LuGre friction ``F_f = sigma0 z + sigma1 dz/dt + sigma2 xdot`` [N]."""
+    zdot = bristle_rate(xdot, z, params)
+    return params["sigma0"] * z + params["sigma1"] * zdot + params["sigma2"] * xdot
+
+
+def steady_friction(xdot, params):
+    """Friction at constant velocity ``xdot`` (bristles settled): the Stribeck curve."""
+    magnitude = stribeck_force(xdot, params["F_c"], params["F_s"], params["v_s"],
+                               params["stribeck_exponent"])
+    return math.copysign(magnitude, xdot) + params["sigma2"] * xdot if xdot else 0.0
+
+
+def load_flow(v, params):
+    """Pump load flow ``q_L = D_p K_m DZ(v)`` [m3/s]."""
+    u = dead_zone(v, params["m_r"], params["m_l"], params["b_r"], params["b_l"])
+    return params["D_p"] * params["K_m"] * u
+
+
+def derivatives(t, x, u, params):
+    """Right-hand side ``dx/dt = f(t, x, u, params)`` of the plant.
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (the plant is time-invariant; kept for the python-control signature).
+    x : sequence of 4 floats
+        State ``(x_c [m], xdot [m/s], p_L [Pa], z [m])``.
+    u : sequence of 2 floats
+        Inputs ``(v [V], F_load [N])``.
+    params : mapping
+        Parameter values by the names of :data:`PARAMETERS`.
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(dx_c/dt, dxdot/dt, dp_L/dt, dz/dt)``.
+    """
+    _, xdot, p_L, z = x
+    v, F_load = u
+    q_L = load_flow(v, params)
+    zdot = bristle_rate(xdot, z, params)
+    F_f = params["sigma0"] * z + params["sigma1"] * zdot + params["sigma2"] * xdot
+    xddot = (params["A_c"] * p_L - F_f - F_load) / params["m_c"]
+    p_dot = 4.0 * params["beta_e"] / params["V_t"] * (
+        q_L - params["A_c"] * xdot - params["C_t"] * p_L)
+    return xdot, xddot, p_dot, zdot
+
+
+def outputs(t, x, u, params):
+    """Output map: ``dict`` of x, xdot, p_L, z, F_f, u (dead-zone output), q_L."""
+    x_c, xdot, p_L, z = x
+    v, _ = u
+    dz_u = dead_zone(v, params["m_r"], params["m_l"], params["b_r"], params["b_l"])
+    return {"x": x_c, "xdot": xdot, "p_L": p_L, "z": z,
+            "F_f": friction_force(xdot, z, params), "u": dz_u,
+            "q_L": params["D_p"] * params["K_m"] * dz_u}
+
+
+def substep_count(dt, xdot, params):
+    """Number of equal RK4 substeps for a communication step ``dt`` starting at ``xdot``.
+
+    At least ``ceil(dt / max_substep)``; more when the bristle equation is stiff, so that
+    ``h |xdot| sigma0 / F_c <= 1`` (its eigenvalue is ``-|xdot|/g``; RK4 is stable to 2.78).
+    """
+    n = math.ceil(dt / params["max_substep"] * (1.0 - 1e-12))
+    stiffness = abs(xdot) * params["sigma0"] / min(params["F_c"], params["F_s"])
+    return max(1, n, math.ceil(dt * stiffness))
+
+
+def advance(x, u, dt, params):
+    """Integrate the plant over ``dt`` with the inputs held, by fixed-step RK4.
+
+    Parameters
+    ----------
+    x : sequence of 4 floats
+        State at the start of the step (see :func:`derivatives`).
+    u : sequence of 2 floats
+        ``(v, F_load)``, held constant over the step (zero-order hold).
+    dt : float
+        Step length [s], > 0.
+    params : mapping
+        Parameter values.
+
+    Returns
+    -------
+    tuple of 4 floats
+        State at the end of the step.
+
+    Notes
+    -----
+    The substep is ``dt / substep_count(...)`` (at most ``max_substep``). The right-hand side is
+    :func:`derivatives` written inline on local floats: this function is the hot path of every
+    simulation.
+    """
+    x_c, xdot, p_L, z = x
+    v, F_load = u
+    A_c, m_c, C_t = params["A_c"], params["m_c"], params["C_t"]
+    sigma0, sigma1, sigma2 = params["sigma0"], params["sigma1"], params["sigma2"]
+    F_c, dF = params["F_c"], params["F_s"] - params["F_c"]
+    inv_vs, expo = 1.0 / params["v_s"], params["stribeck_exponent"]
+    k_p = 4.0 * params["beta_e"] / params["V_t"]
+    q_L = load_flow(v, params)
+    n = substep_count(dt, xdot, params)
+    h = dt / n
+    h2, h6 = 0.5 * h, h / 6.0
+    exp = math.exp
+
+    for _ in range(n):
+        # k1
+        w = xdot
+        a = abs(w)
+        zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(a * inv_vs) ** expo))
+        vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load) / m_c
+        pd1 = k_p * (q_L - A_c * w - C_t * p_L)
+        # k2
+        w = xdot + h2 * vd1
+        zz = z + h2 * zd1
+        pp = p_L + h2 * pd1
+        a = abs(w)
+        zd2 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
+        vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load) / m_c
+        pd2 = k_p * (q_L - A_c * w - C_t * pp)
+        x2 = w
+        # k3
+        w = xdot + h2 * vd2
+        zz = z + h2 * zd2
+        pp = p_L + h2 * pd2
+        a = abs(w)
+        zd3 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
+        vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load) / m_c
+        pd3 = k_p * (q_L - A_c * w - C_t * pp)
+        x3 = w
+        # k4
+        w = xdot + h * vd3
+        zz = z + h * zd3
+        pp = p_L + h * pd3
+        a = abs(w)
+        zd4 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
+        vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load) / m_c
+        pd4 = k_p * (q_L - A_c * w - C_t * pp)
+
+        x_c += h6 * (xdot + 2.0 * x2 + 2.0 * x3 + w)
+        xdot += h6 * (vd1 + 2.0 * vd2 + 2.0 * vd3 + vd4)
+        p_L += h6 * (pd1 + 2.0 * pd2 + 2.0 * pd3 + pd4)
+        z += h6 * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
+    return x_c, xdot, p_L, z
+
+
+def hydraulic_natural_frequency(params):
+    """Oil-column natural frequency ``sqrt(4 beta_e A_c^2 / (V_t m_c))`` [rad/s]."""
+    return math.sqrt(4.0 * params["beta_e"] * params["A_c"] ** 2
+                     / (params["V_t"] * params["m_c"]))
+
+
+def steady_velocity(v, F_load, params):
+    """Steady sliding velocity for a held ``v`` (fixed point of the flow balance).
+
+    Solves ``A_c xdot = q_L - C_t p_L`` with ``A_c p_L = F_f(xdot) + F_load`` and the steady
+    Stribeck friction, by fixed-point iteration (the leakage correction is small).
+    """
+    q_L = load_flow(v, params)
+    xdot = q_L / params["A_c"]
+    for _ in range(100):
+        p_L = (steady_friction(xdot, params) + F_load) / params["A_c"]
+        xdot = (q_L - params["C_t"] * p_L) / params["A_c"]
+    return xdot

@@ -1,0 +1,59 @@
+"""Build the project's FMUs with pythonfmu: ``agc-cosim build [--out DIR]``.
+
+Each FMU is one script (a registration-only slave class) plus the packages it imports, bundled
+into ``resources/``. The script names are unique across FMUs because all FMUs loaded in one
+process share one embedded interpreter, and with it ``sys.modules``.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PLANT = "AgcPlant"
+CONTROLLERS = {
+    "adaptive": "AdaptiveBacksteppingController",
+    "backstepping": "BacksteppingController",
+    "pid": "PidController",
+}
+#: model identifier -> (script, bundled packages)
+FMUS = {
+    PLANT: ("fmu_plant/agc_plant_fmu.py", ("fmu_common", "fmu_plant")),
+    "AdaptiveBacksteppingController": ("fmu_controller/adaptive_backstepping_fmu.py",
+                                       ("fmu_common", "fmu_controller")),
+    "BacksteppingController": ("fmu_controller/backstepping_fmu.py",
+                               ("fmu_common", "fmu_controller")),
+    "PidController": ("fmu_controller/pid_fmu.py", ("fmu_common", "fmu_controller")),
+}
+#: FMI capability flags written into <CoSimulation>
+OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+               canHandleVariableCommunicationStepSize=True, needsExecutionTool=True)
+
+log = logging.getLogger(__name__)
+
+
+def build_fmu(name: str, out: Path | str = "dist") -> Path:
+    """Build the FMU ``name`` (a key of :data:`FMUS`) into the folder ``out``; its path."""
+    from pythonfmu import FmuBuilder
+
+    if name not in FMUS:
+        raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
+    script, packages = FMUS[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    project_files = [ROOT / p for p in packages]
+    if str(ROOT) not in sys.path:  # the builder imports the script to write its XML
+        sys.path.insert(0, str(ROOT))
+    with contextlib.redirect_stdout(io.StringIO()):
+        path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
+                                    project_files=project_files, **OPTIONS)
+    log.info("built %s", path)
+    return Path(path)
+
+
+def build_all(out: Path | str = "dist", names=None) -> list[Path]:
+    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out``."""
+    return [build_fmu(name, out) for name in (names or FMUS)]
