@@ -77,7 +77,7 @@ class GuardedSlave(Fmi2Slave):
 
     def validate(self) -> list[str]:
         """Messages for impossible parameter values; the default checks each domain."""
-        return [m for m in (domain_error(s.name, getattr(self, s.name), s.domain)
+        return [m for m in (domain_error(s.name, getattr(self, s.name), s.domain, s.limit)
                             for s in self.PARAMETERS) if m]
 
     def step(self, current_time: float, step_size: float) -> None:
@@ -204,7 +204,7 @@ class GuardedSlave(Fmi2Slave):
                 self.log_error(f"fmi2SetReal on fixed parameter {var.name!r} refused after "
                                "initialisation (set it before fmi2ExitInitializationMode)")
                 return
-            message = domain_error(var.name, value, spec.domain)
+            message = domain_error(var.name, value, spec.domain, spec.limit)
             if message:  # stored, so that initialisation fails instead of running a default
                 self.log_error(f"impossible parameter: {message}")
             setattr(self, var.name, value)
@@ -266,11 +266,13 @@ class GuardedSlave(Fmi2Slave):
             spec = specs[scalar.get("name")]
             real = scalar.find("Real")
             real.set("unit", spec.unit)
+            if scalar.get("causality") not in ("parameter", "input"):
+                continue  # outputs and locals are results, not constrained
             low, high = _bounds(spec, self.INPUT_LIMITS.get(spec.name))
             if low is not None:
-                real.set("min", repr(low))
+                real.set("min", f"{low:.16g}")
             if high is not None:
-                real.set("max", repr(high))
+                real.set("max", f"{high:.16g}")
         structure = root.find("ModelStructure")
         outputs = structure.find("Outputs")
         if outputs is not None:
@@ -282,8 +284,12 @@ class GuardedSlave(Fmi2Slave):
         return root
 
 
-def _bounds(spec: Var, limit):
-    if limit is not None:
-        return -limit, limit
-    return {"positive": (0.0, None), "nonnegative": (0.0, None),
-            "nonpositive": (None, 0.0)}.get(spec.domain, (None, None))
+def _bounds(spec: Var, input_limit):
+    """``(min, max)`` for the XML: an input's limit, else the parameter's domain and limit."""
+    if input_limit is not None:
+        return -input_limit, input_limit
+    if spec.domain in ("positive", "nonnegative"):
+        return 0.0, spec.limit
+    if spec.domain == "nonpositive":
+        return -spec.limit, 0.0
+    return -spec.limit, spec.limit

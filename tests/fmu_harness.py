@@ -1,0 +1,75 @@
+"""A small fmpy driver for tests: one FMU instance, its log captured, values by name."""
+from __future__ import annotations
+
+import shutil
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+
+
+class Harness:
+    """Load ``path`` into its own unzip folder, instantiate, and keep every log message.
+
+    ``messages`` holds ``(status, text)`` tuples; ``status`` is the FMI status of the message.
+    """
+
+    def __init__(self, path, instance_name="instance", unzipdir=None):
+        self.md = read_model_description(str(path))
+        self.unzipdir = unzipdir or extract(str(path))
+        self._own_unzipdir = unzipdir is None
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages = []
+
+        def logger(env, name, status, category, message):
+            self.messages.append((status, message.decode("utf-8", "replace")))
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep a reference: C holds a pointer
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self.callbacks.freeMemory = defaultCallbacks.freeMemory
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.time = 0.0
+
+    def start(self, start_values=None, start_time=0.0):
+        """setupExperiment, set start values, enter and exit initialisation."""
+        self.fmu.setupExperiment(startTime=start_time)
+        self.set(**(start_values or {}))
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+        return self
+
+    def set(self, **values):
+        for name, value in values.items():
+            self.fmu.setReal([self.vr[name]], [float(value)])
+
+    def get(self, *names):
+        values = self.fmu.getReal([self.vr[n] for n in names])
+        return values[0] if len(names) == 1 else values
+
+    def step(self, h):
+        """doStep from the current time; returns the FMI status (0 ok), never raises."""
+        try:
+            self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        except FMICallException as exc:
+            return exc.status
+        self.time += h
+        return 0
+
+    def errors(self):
+        """Texts of the messages logged with status error or worse."""
+        return [text for status, text in self.messages if status >= 3]
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+        if self._own_unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)

@@ -1,0 +1,127 @@
+"""Plant physics (fmu_plant.physics), each expectation derived from the equations, not a run."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from fmu_plant import physics
+
+P = dict(physics.DEFAULTS)
+
+
+def run(v_of_t, dt, t_end, params=P, F_load=0.0, x0=(0.0, 0.0, 0.0, 0.0)):
+    """States at every 1 ms grid point, v held on the 1 ms grid (the same input for any dt)."""
+    x, out = tuple(x0), []
+    per_ms = round(1e-3 / dt)
+    for k in range(round(t_end / dt)):
+        v = v_of_t(math.floor(k / per_ms) * 1e-3)
+        x = physics.advance(x, (v, F_load), dt, params)
+        if (k + 1) % per_ms == 0:
+            out.append(x)
+    return np.array(out)
+
+
+def varied_v(t):
+    return 1.5 * math.sin(2 * math.pi * 1.3 * t) + 0.4 * math.sin(2 * math.pi * 5.1 * t) - 0.2
+
+
+def test_dead_zone_is_the_contract_piecewise_map():
+    m_r, m_l, b_r, b_l = 1.0, 0.95, 0.25, -0.30
+    assert physics.dead_zone(1.0, m_r, m_l, b_r, b_l) == pytest.approx(0.75)
+    assert physics.dead_zone(-1.0, m_r, m_l, b_r, b_l) == pytest.approx(0.95 * -0.70)
+    for v in (0.0, 0.2499, -0.2999, 0.1):
+        assert physics.dead_zone(v, m_r, m_l, b_r, b_l) == 0.0
+    # continuous at both break points
+    assert physics.dead_zone(b_r, m_r, m_l, b_r, b_l) == 0.0
+    assert physics.dead_zone(b_l, m_r, m_l, b_r, b_l) == 0.0
+
+
+def test_stribeck_curve_falls_from_static_to_coulomb():
+    F_c, F_s, v_s, n = P["F_c"], P["F_s"], P["v_s"], P["stribeck_exponent"]
+    assert physics.stribeck_force(0.0, F_c, F_s, v_s, n) == pytest.approx(F_s)
+    assert physics.stribeck_force(v_s, F_c, F_s, v_s, n) == pytest.approx(F_c + (F_s - F_c) / math.e)
+    assert physics.stribeck_force(50 * v_s, F_c, F_s, v_s, n) == pytest.approx(F_c)
+    assert physics.stribeck_force(-v_s, F_c, F_s, v_s, n) == physics.stribeck_force(v_s, F_c, F_s, v_s, n)
+
+
+def test_derivative_signs_follow_the_physics():
+    base = (0.0, 0.0, 0.0, 0.0)
+    # positive pump flow raises the load pressure; pressure pushes the piston out
+    assert physics.derivatives(0, base, (1.0, 0.0), P)[2] > 0
+    assert physics.derivatives(0, (0, 0, 1e5, 0), (0.0, 0.0), P)[1] > 0
+    # the rolling load opposes extension, leakage bleeds pressure, motion compresses the oil
+    assert physics.derivatives(0, base, (0.0, 1e4), P)[1] < 0
+    assert physics.derivatives(0, (0, 0, 1e6, 0), (0.0, 0.0), P)[2] < 0
+    assert physics.derivatives(0, (0, 1e-3, 0, 0), (0.0, 0.0), P)[2] < 0
+    # bristles deflect with the motion, and friction opposes it
+    dx = physics.derivatives(0, (0, 1e-3, 0, 0), (0.0, 0.0), P)
+    assert dx[3] > 0 and dx[1] < 0
+
+
+def test_friction_settles_on_the_stribeck_curve_at_constant_velocity():
+    for w in (2e-4, 1e-3, 2e-3, 5e-3, -1e-3):
+        g = physics.stribeck_force(w, P["F_c"], P["F_s"], P["v_s"], P["stribeck_exponent"]) / P["sigma0"]
+        z_ss = math.copysign(g, w)
+        assert physics.bristle_rate(w, z_ss, P) == pytest.approx(0.0, abs=1e-12)
+        expected = math.copysign(g * P["sigma0"], w) + P["sigma2"] * w
+        assert physics.friction_force(w, z_ss, P) == pytest.approx(expected)
+        assert physics.steady_friction(w, P) == pytest.approx(expected)
+
+
+def test_steady_velocity_from_the_flow_balance():
+    # v = 1 V: u = m_r (1 - b_r); A_c xdot = D_p K_m u - C_t p_L, A_c p_L = F_f(xdot)
+    xdot = physics.steady_velocity(1.0, 0.0, P)
+    p_L = physics.steady_friction(xdot, P) / P["A_c"]
+    assert xdot == pytest.approx((P["D_p"] * P["K_m"] * P["m_r"] * 0.75 - P["C_t"] * p_L) / P["A_c"])
+    assert xdot == pytest.approx(0.61e-3, rel=0.02)
+    # integrated, the plant reaches it once friction has broken away
+    states = run(lambda t: 1.0, 1e-3, 3.0)
+    assert states[-1, 1] == pytest.approx(xdot, rel=1e-6)
+    assert states[-1, 2] == pytest.approx(p_L, rel=1e-5)
+
+
+def test_hydraulic_natural_frequency():
+    omega = physics.hydraulic_natural_frequency(P)
+    assert omega == pytest.approx(math.sqrt(4 * P["beta_e"] * P["A_c"] ** 2 / (P["V_t"] * P["m_c"])))
+    assert omega == pytest.approx(2129.0, abs=1.0)
+
+
+def test_rk4_matches_solve_ivp_on_a_varied_profile():
+    ours = run(varied_v, 1e-3, 1.0)
+    x, ref = np.zeros(4), []
+    for k in range(1000):
+        v = varied_v(k * 1e-3)
+        sol = solve_ivp(lambda t, y: physics.derivatives(t, y, (v, 0.0), P), (k * 1e-3, (k + 1) * 1e-3),
+                        x, method="LSODA", rtol=1e-11, atol=[1e-13, 1e-11, 1e-3, 1e-15])
+        x = sol.y[:, -1]
+        ref.append(x)
+    ref = np.array(ref)
+    assert np.max(np.abs(ours[:, 0] - ref[:, 0])) < 1e-8      # 0.01 um
+    assert np.max(np.abs(ours[:, 2] - ref[:, 2])) < 100.0     # Pa
+
+
+def test_result_does_not_depend_on_the_communication_step():
+    coarse, fine = run(varied_v, 1e-3, 1.0), run(varied_v, 1e-4, 1.0)
+    assert np.max(np.abs(coarse[:, 0] - fine[:, 0])) < 1e-8
+
+
+def test_substeps_respect_max_substep_and_bristle_stiffness():
+    assert physics.substep_count(1e-3, 0.0, P) == 5
+    assert physics.substep_count(1e-4, 0.0, P) == 1
+    fast = physics.substep_count(1e-3, 0.05, P)  # 50 mm/s: |xdot| sigma0 / F_c = 1e4 1/s
+    assert fast * 1.0 >= 1e-3 * 0.05 * P["sigma0"] / P["F_c"]
+
+
+@pytest.mark.parametrize("name, value", [
+    ("m_c", 0.0), ("V_t", -1.0), ("beta_e", 0.0), ("m_r", 0.0), ("m_l", -1.0), ("b_l", 0.1),
+    ("b_r", -0.1), ("max_substep", 0.0), ("F_c", float("nan")), ("sigma0", 1e300)])
+def test_impossible_parameters_are_named(name, value):
+    errors = physics.validate_parameters({**P, name: value})
+    assert len(errors) == 1 and errors[0].startswith(f"{name} = ")
+
+
+def test_static_friction_below_coulomb_is_impossible():
+    errors = physics.validate_parameters({**P, "F_s": 2000.0})
+    assert errors and "F_s" in errors[0] and "F_c" in errors[0]
+    assert physics.validate_parameters(P) == []

@@ -1,0 +1,136 @@
+"""The shared FMI layer (fmu_common.slave), driven in-process without the binary."""
+import math
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from fmu_common.variables import Var
+from fmu_plant.agc_plant_fmu import AgcPlant
+
+
+class Exploding(AgcPlant):
+    def step(self, current_time, step_size):
+        raise ZeroDivisionError("boom")
+
+
+class Diverging(AgcPlant):
+    def step(self, current_time, step_size):
+        super().step(current_time, step_size)
+        self.xdot = math.nan
+
+
+def started(cls=AgcPlant, **params):
+    slave = cls(instance_name="test")
+    slave.setup_experiment(0.0)
+    for name, value in params.items():
+        slave.set_real([slave._by_name[name][1].value_reference], [value])
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave
+
+
+def errors(slave):
+    return [m.msg for m in slave.log_queue if m.status >= 3]
+
+
+def vr(slave, name):
+    return slave._by_name[name][1].value_reference
+
+
+def test_do_step_before_initialisation_is_refused():
+    slave = AgcPlant(instance_name="test")
+    assert slave.do_step(0.0, 1e-3) is False
+    assert "not allowed in mode 'instantiated'" in errors(slave)[-1]
+
+
+def test_do_step_after_terminate_is_refused():
+    slave = started()
+    assert slave.do_step(0.0, 1e-3) is True
+    slave.terminate()
+    assert slave.do_step(1e-3, 1e-3) is False
+    assert "mode 'terminated'" in errors(slave)[-1]
+
+
+def test_exit_initialisation_without_enter_is_refused():
+    slave = AgcPlant(instance_name="test")
+    slave.exit_initialization_mode()
+    assert slave._mode == "instantiated" and "fmi2ExitInitializationMode" in errors(slave)[-1]
+
+
+def test_an_exception_in_the_model_never_escapes():
+    slave = started(Exploding)
+    assert slave.do_step(0.0, 1e-3) is False
+    assert "ZeroDivisionError" in errors(slave)[-1]
+
+
+def test_a_non_finite_result_is_rolled_back():
+    slave = started(Diverging)
+    slave.set_real([vr(slave, "v")], [2.0])
+    before = slave._snapshot()
+    assert slave.do_step(0.0, 1e-3) is False
+    assert slave._snapshot() == before and "xdot = nan" in errors(slave)[-1]
+    assert slave._time == 0.0
+
+
+def test_communication_point_tolerance_accepts_host_rounding_only():
+    slave = started()
+    assert slave.do_step(0.0, 1e-3)
+    assert slave.do_step(1e-3 + 1e-10, 1e-3)         # libcosim rounds to nanoseconds
+    assert not slave.do_step(5e-3, 1e-3)
+    assert "currentCommunicationPoint" in errors(slave)[-1]
+
+
+@pytest.mark.parametrize("name", ["x", "F_f"])
+def test_set_real_on_an_output_is_refused(name):
+    slave = started()
+    slave.set_real([vr(slave, name)], [1.0])
+    assert getattr(slave, name) == 0.0 and f"output '{name}'" in errors(slave)[-1]
+
+
+def test_set_real_on_a_parameter_after_initialisation_is_refused():
+    slave = started()
+    slave.set_real([vr(slave, "m_c")], [10.0])
+    assert slave.m_c == 2000.0 and "fixed parameter 'm_c'" in errors(slave)[-1]
+
+
+def test_impossible_parameter_blocks_every_step():
+    slave = started(m_c=-1.0)
+    assert not slave.do_step(0.0, 1e-3) and not slave.do_step(0.0, 1e-3)
+    assert "m_c = -1.0 must be > 0" in errors(slave)[-1]
+
+
+def test_fmu_state_carries_time_and_mode():
+    slave = started()
+    slave.set_real([vr(slave, "v")], [1.0])
+    slave.do_step(0.0, 1e-3)
+    state = slave._get_fmu_state()
+    assert state["_time"] == 1e-3 and state["_mode"] == "step"
+    slave.do_step(1e-3, 1e-3)
+    slave._set_fmu_state(state)
+    assert slave._time == 1e-3 and slave.x == state["x"]
+
+
+def test_model_description_has_units_bounds_and_structure():
+    root = AgcPlant(instance_name="test").to_xml()
+    units = {u.get("name") for u in root.find("UnitDefinitions")}
+    reals = [(sv, sv.find("Real")) for sv in root.find("ModelVariables")]
+    assert all(real.get("unit") in units for _, real in reals)
+    assert all(sv.get("description") for sv, _ in reals)
+    by_name = {sv.get("name"): real for sv, real in reals}
+    assert by_name["m_c"].get("min") == "0" and by_name["b_l"].get("max") == "0"
+    assert by_name["v"].get("min") == "-1000" and by_name["x"].get("min") is None
+    outputs = root.find("ModelStructure/Outputs")
+    initial = root.find("ModelStructure/InitialUnknowns")
+    assert [u.get("dependencies") for u in outputs] == [""] * 7
+    assert [u.get("index") for u in initial] == [u.get("index") for u in outputs]
+    children = [c.tag for c in root]
+    assert children.index("UnitDefinitions") == children.index("CoSimulation") + 1
+    ET.tostring(root)  # serialisable
+
+
+def test_name_clash_with_a_base_attribute_is_rejected():
+    class Clash(AgcPlant):
+        OUTPUTS = AgcPlant.OUTPUTS + (Var("vars", "1", 0.0, "clashes"),)
+
+    with pytest.raises(ValueError, match="clashes"):
+        Clash(instance_name="test")
