@@ -24,6 +24,7 @@ scripts import this class as ``Fmi2Slave``.
 from __future__ import annotations
 
 import math
+import operator
 import traceback
 from xml.etree.ElementTree import Element, SubElement
 
@@ -70,6 +71,11 @@ class GuardedSlave(Fmi2Slave):
                            description=spec.description, initial=initial)
                 self.register_variable(var)
                 self._by_name[spec.name] = (spec, var)
+        # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
+        # read in one C-level call for the rollback snapshot and the finiteness check.
+        self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
+        self._read_dynamic = operator.attrgetter(*self._dynamic) if len(self._dynamic) > 1 \
+            else (lambda obj: tuple(getattr(obj, n) for n in self._dynamic))
 
     # ---- what a model implements ------------------------------------------------------
     def initialize(self) -> None:
@@ -168,18 +174,27 @@ class GuardedSlave(Fmi2Slave):
                            f"ended at t = {self._time!r}; step refused (use fmi2SetFMUstate "
                            "or fmi2Reset to go back)")
             return False
-        saved = self._snapshot()
-        self.step(current_time, step_size)
-        bad = [(name, getattr(self, name)) for name in self._by_name
-               if not math.isfinite(getattr(self, name))]
-        if bad:
-            self._restore(saved)
-            name, value = bad[0]
-            self.log_error(f"doStep at t = {current_time!r} produced {name} = {value!r}; "
-                           "step rolled back and refused")
-            return False
+        saved = self._read_dynamic(self)
+        try:
+            self.step(current_time, step_size)
+        except Exception:
+            self._restore_dynamic(saved)
+            raise
+        after = self._read_dynamic(self)
+        if not math.isfinite(sum(after)):  # a NaN or inf anywhere makes the sum non-finite
+            bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
+            if bad:
+                self._restore_dynamic(saved)
+                name, value = bad[0]
+                self.log_error(f"doStep at t = {current_time!r} produced {name} = {value!r}; "
+                               "step rolled back and refused")
+                return False
         self._time = current_time + step_size
         return True
+
+    def _restore_dynamic(self, saved):
+        for name, value in zip(self._dynamic, saved):
+            setattr(self, name, value)
 
     # ---- variable access ------------------------------------------------------------------
     def set_real(self, vrs, values):

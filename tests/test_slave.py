@@ -13,6 +13,12 @@ class Exploding(AgcPlant):
         raise ZeroDivisionError("boom")
 
 
+class HalfDone(AgcPlant):
+    def step(self, current_time, step_size):
+        self.x = 1.0
+        raise RuntimeError("failed half way")
+
+
 class Diverging(AgcPlant):
     def step(self, current_time, step_size):
         super().step(current_time, step_size)
@@ -61,6 +67,12 @@ def test_an_exception_in_the_model_never_escapes():
     slave = started(Exploding)
     assert slave.do_step(0.0, 1e-3) is False
     assert "ZeroDivisionError" in errors(slave)[-1]
+
+
+def test_a_step_that_fails_half_way_is_rolled_back():
+    slave = started(HalfDone)
+    assert slave.do_step(0.0, 1e-3) is False
+    assert slave.x == 0.0 and "failed half way" in errors(slave)[-1]
 
 
 def test_a_non_finite_result_is_rolled_back():
