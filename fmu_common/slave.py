@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import operator
+import sys
 import traceback
 from xml.etree.ElementTree import Element, SubElement
 
@@ -33,6 +34,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_common.variables import Var, domain_error
 from fmu_common.units import unit_definitions
+from fmu_common.pythonfmu_workarounds import pin_interpreter_state, restore_script_globals
 
 MODES = ("instantiated", "initialization", "step", "terminated")
 
@@ -51,8 +53,23 @@ class GuardedSlave(Fmi2Slave):
     license = "MIT"
     version = "0.1.0"
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # pythonfmu 0.7.0 re-runs the script and drops a reference to its globals each time:
+        # give it back, or a script without functions loses its module dict (see the module).
+        try:
+            restore_script_globals(sys._getframe(1))
+        except Exception:  # no libpython symbols in this process: nothing to restore with
+            pass
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        try:  # pythonfmu 0.7.0 frees its interpreter state twice at exit: keep it alive
+            problem = pin_interpreter_state(self.resources)
+        except Exception:  # never let an exception reach the binary
+            problem = traceback.format_exc()
+        if problem:
+            self.log_warning(f"pythonfmu exit-crash workaround not applied: {problem}")
         self._mode = "instantiated"
         self._time = 0.0
         self._failure = ""          # once set, every doStep is refused with this message

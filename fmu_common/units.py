@@ -36,6 +36,15 @@ BASE_UNITS = {
     "V/(m.s)": {"kg": 1, "m": 1, "s": -4, "A": -1},
     "1/(m.s)": {"m": -1, "s": -1},
     "1/(m.s2)": {"m": -1, "s": -2},
+    # adaptive backstepping (fmu_controller.adaptive): estimates and adaptation gains
+    "1/s2": {"s": -2},
+    "V.s3/m": {"kg": 1, "m": 1, "A": -1},
+    "kg2/(m2.s2)": {"kg": 2, "m": -2, "s": -2},
+    "kg2/m2": {"kg": 2, "m": -2},
+    "V.s7/m3": {"kg": 1, "m": -1, "s": 4, "A": -1},
+    "1/m2": {"m": -2},
+    "s2/m2": {"m": -2, "s": 2},
+    "s.V/m": {"kg": 1, "m": 1, "s": -2, "A": -1},
 }
 
 

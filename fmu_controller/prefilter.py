@@ -60,3 +60,19 @@ def step_response(t: float, omega: float) -> float:
     """Closed-form unit-step response from rest, ``x_d(t)`` for ``x_ref = 1``."""
     wt = omega * t
     return 1.0 - math.exp(-wt) * (1.0 + wt + wt * wt / 2.0 + wt ** 3 / 6.0)
+
+
+def load(s):
+    """The filter state held on the attribute container ``s`` (``x_d``, ``x_d_dot``, ...)."""
+    return tuple(getattr(s, name) for name in STATE_NAMES)
+
+
+def store(s, r) -> None:
+    """Write the filter state ``r`` onto ``s`` under :data:`STATE_NAMES`."""
+    for name, value in zip(STATE_NAMES, r):
+        setattr(s, name, value)
+
+
+def advance(s, x_ref: float, omega: float, dt: float) -> None:
+    """Advance the filter state held on ``s`` by ``dt`` with ``x_ref`` held."""
+    store(s, step(load(s), x_ref, omega, dt))

@@ -1,0 +1,104 @@
+"""The closed loop without FMI: the plant physics and a controller law module, in one loop.
+
+This is the same loop a co-simulation master runs over the FMUs (plant continuous by RK4, the
+controller sampled every ``dt`` with its command held), without the FMI layer: the reference
+for FMU results, and the cost of the model itself in the benchmark. Plain floats inside the
+loop, results written into preallocated numpy arrays.
+
+Row convention: row ``k`` is time ``t_k = k*dt``; it holds the plant state at ``t_k``, the
+shaped reference ``x_d(t_k)``, the error ``e_k = x(t_k) - x_d(t_k)``, and the command ``v_k``
+computed from the measurements at ``t_k``; ``u`` and ``F_f`` are the plant's dead-zone output
+and friction at ``t_k`` under the command it applies over ``[t_k, t_k + dt]``. The law's OUTPUTS
+(estimates) are recorded right after its sample at ``t_k``.
+
+Coupling (``delay``): 0 is Gauss-Seidel, ``v_k`` is applied over ``[t_k, t_k + dt]``; 1 is
+Jacobi (libcosim's fixed-step algorithm, ``orchestrator.system`` with ``coupling="jacobi"``):
+every component steps from the outputs at ``t_k``, so the plant applies ``v_{k-1}`` over
+``[t_k, t_k + dt]`` (over the first step the law's output after ``reset``) and ``v_k`` one step
+later.
+"""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from fmu_common.variables import defaults
+from fmu_plant import physics
+
+COLUMNS = ("time", "x", "xdot", "p_L", "z", "F_f", "u", "v", "x_d", "e")
+
+
+def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end=3.0,
+             plant_start=None, x_ref0=None, delay=0):
+    """Simulate the sampled closed loop of ``law`` on the plant.
+
+    Parameters
+    ----------
+    law : module
+        A controller law with ``PARAMETERS``, ``STATES``, ``OUTPUTS``, ``reset`` and ``update``
+        (e.g. :mod:`fmu_controller.adaptive`).
+    ctrl_params, plant_params : mapping or None
+        Overrides of the law's and the plant's parameter defaults.
+    x_ref_fn, F_load_fn : callable
+        Raw set-point [m] and load force [N] as functions of time, sampled at each ``t_k``.
+    dt : float
+        Controller sample and communication step [s].
+    t_end : float
+        End time [s]; rows ``k = 0 .. round(t_end/dt)``.
+    plant_start : sequence of 4 floats, optional
+        Plant state ``(x, xdot, p_L, z)`` at t = 0; default the plant's ``*_start`` parameters.
+    x_ref0 : float, optional
+        Set-point the controller's prefilter starts at rest on; default the initial ``x``.
+    delay : {0, 1}
+        Communication steps between a sample and the plant applying its command: 0
+        Gauss-Seidel, 1 Jacobi (module docstring).
+
+    Returns
+    -------
+    dict of numpy arrays
+        :data:`COLUMNS` and the law's OUTPUTS, one row per sample.
+    """
+    if delay not in (0, 1):
+        raise ValueError(f"delay = {delay!r} must be 0 (Gauss-Seidel) or 1 (Jacobi)")
+    p = defaults(law.PARAMETERS)
+    p.update(ctrl_params or {})
+    errors = law.validate(p)
+    if errors:
+        raise ValueError("; ".join(errors))
+    pp = dict(physics.DEFAULTS)
+    pp.update(plant_params or {})
+    if plant_start is None:
+        plant_start = (pp["x_start"], pp["xdot_start"], pp["p_L_start"], pp["z_start"])
+    state = tuple(float(v) for v in plant_start)
+    x_ref0 = state[0] if x_ref0 is None else x_ref0
+    n = int(round(t_end / dt)) + 1
+    names = [spec.name for spec in law.OUTPUTS]
+    out = {name: np.empty(n) for name in COLUMNS + tuple(names)}
+    cols = [out[name] for name in COLUMNS]
+    est = [out[name] for name in names]
+
+    s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS})
+    law.reset(s, p, x_ref0, state[0], state[1], state[2])
+    advance, update, m_r, m_l, b_r, b_l = (physics.advance, law.update, pp["m_r"], pp["m_l"],
+                                           pp["b_r"], pp["b_l"])
+    friction = physics.friction_force
+    v_held = s.v                         # Jacobi: the law's output before its first sample
+    for k in range(n):
+        t = k * dt
+        x, xdot, p_L, z = state
+        x_d = s.x_d
+        update(s, p, x_ref_fn(t), x, xdot, p_L, dt)
+        if delay:
+            v, v_held = v_held, s.v      # apply the previous output, hold this one
+        else:
+            v = s.v
+        u = m_r * (v - b_r) if v >= b_r else m_l * (v - b_l) if v <= b_l else 0.0
+        row = (t, x, xdot, p_L, z, friction(xdot, z, pp), u, s.v, x_d, x - x_d)
+        for col, value in zip(cols, row):
+            col[k] = value
+        for col, name in zip(est, names):
+            col[k] = getattr(s, name)
+        if k < n - 1:
+            state = advance(state, (v, F_load_fn(t)), dt, pp)
+    return out

@@ -1,0 +1,294 @@
+"""A thin layer over fmpy's ``FMU2Slave``: one FMI 2.0 Co-Simulation instance.
+
+:class:`Fmu` loads and instantiates an FMU, resolves variable names to value references once
+(unknown names are refused with the closest matches), routes the FMU's log messages to a Python
+:mod:`logging` logger named ``fmu.<instance>`` and keeps the last ones for error reports. The
+master loop uses :meth:`Fmu.fast_calls`: the raw ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal``
+entry points with untyped pointer arguments, so one call costs one ctypes transition and no list
+conversion; the caller checks the returned status.
+
+Any failure is a :class:`CosimError`, the one exception class of the orchestrator.
+"""
+from __future__ import annotations
+
+import atexit
+import ctypes
+import difflib
+import logging
+import math
+import shutil
+import tempfile
+import weakref
+from collections import deque
+from pathlib import Path
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: FMI status -> logging level of the FMU's messages
+LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
+          logging.INFO)
+#: untyped prototypes of the hot calls: pointers go in as plain integers
+_GET_SET_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                                 ctypes.c_void_p)
+_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                            ctypes.c_int)
+
+
+#: live instances by name: pythonfmu 0.7.0 sends every FMU's messages through the callbacks of
+#: the last one instantiated, so messages are dispatched on the instance name they carry.
+_INSTANCES: "weakref.WeakValueDictionary[str, Fmu]" = weakref.WeakValueDictionary()
+_SHARED: list = []  # the one callbacks struct, kept alive for the process (FMUs may hold it)
+
+
+def _on_message(env, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if instance else "?"
+    text = message.decode("utf-8", "replace") if message else ""
+    fmu = _INSTANCES.get(name)
+    if fmu is not None:
+        fmu._log(status, text)
+    else:
+        logging.getLogger(f"fmu.{name}").log(
+            LEVELS[status] if 0 <= status < len(LEVELS) else logging.ERROR, "%s", text)
+
+
+def _callbacks():
+    """The process-wide ``fmi2CallbackFunctions`` whose logger dispatches to :class:`Fmu`."""
+    if not _SHARED:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_on_message)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # formats the variadic message in C (ctypes cannot pass varargs to Python)
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(callbacks))
+        except Exception:  # noqa: BLE001 - messages then arrive unformatted, still logged
+            pass
+        _SHARED.append(callbacks)
+    return _SHARED[0]
+
+
+_EXTRACTED: dict = {}  # (path, size, mtime) -> unzip folder, one per FMU file and process
+
+
+def _extracted(path: Path) -> str:
+    """The folder ``path`` is unzipped to, once per process and FMU file.
+
+    Instances of one FMU share its library, which is never unloaded: fmpy's ``freeInstance``
+    unloads it (``dlclose``), and pythonfmu 0.7.0 binaries corrupt the heap when unloaded and
+    loaded again (see ``fmu_common/pythonfmu_workarounds.py``). Reusing the folder also saves the
+    extraction on every run.
+    """
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _EXTRACTED:
+        folder = tempfile.mkdtemp(prefix=f"{path.stem}-")
+        if not _EXTRACTED:
+            atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True)
+                                     for d in _EXTRACTED.values()])
+        _EXTRACTED[key] = extract(str(path), unzipdir=folder)
+    return _EXTRACTED[key]
+
+
+class CosimError(Exception):
+    """Any error of the orchestrator: a missing FMU, an unknown name, a bad step, a failed call."""
+
+
+def close_matches(name: str, candidates) -> str:
+    """`` (did you mean a, b?)`` for the closest of ``candidates``, or an empty string."""
+    matches = difflib.get_close_matches(name, list(candidates), n=4, cutoff=0.5)
+    return f" (did you mean {', '.join(matches)}?)" if matches else ""
+
+
+class Fmu:
+    """One instance ``name`` of the FMI 2.0 Co-Simulation FMU at ``path``.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.fmu`` archive.
+    name : str
+        Instance name, used in messages and for the logger ``fmu.<name>``.
+    keep_log : int
+        How many of the FMU's last log messages :attr:`recent_log` keeps.
+    """
+
+    def __init__(self, path, name: str, keep_log: int = 50):
+        self.path = Path(path)
+        self.name = name
+        if not self.path.is_file():
+            raise CosimError(f"{name}: FMU {self.path} not found")
+        try:
+            self.description = read_model_description(str(self.path))
+        except Exception as error:  # fmpy raises plain exceptions on a broken archive
+            raise CosimError(f"{name}: cannot read {self.path}: {error}") from error
+        if self.description.fmiVersion != "2.0" or self.description.coSimulation is None:
+            raise CosimError(f"{name}: {self.path.name} is not an FMI 2.0 Co-Simulation FMU")
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.logger = logging.getLogger(f"fmu.{name}")
+        self.recent_log: deque[str] = deque(maxlen=keep_log)
+        self._slave = None
+        self._unzipdir = _extracted(self.path)
+        _INSTANCES[name] = self
+        self._callbacks = _callbacks()
+        try:
+            self._slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipdir,
+                                    modelIdentifier=self.description.coSimulation.modelIdentifier,
+                                    instanceName=name)
+            self._slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception as error:
+            self.close()
+            raise CosimError(f"{name}: cannot instantiate {self.path.name}: {error}") from error
+        self.component = self._slave.component
+        # pythonfmu 0.7.0 delivers messages logged in the slave's __init__ only at the next call,
+        # and its fmi2FreeInstance crashes on messages still queued: flush them now.
+        empty = (ctypes.c_double * 1)()
+        self.fast_calls()[2](self.component, (ctypes.c_uint * 1)(), 0, ctypes.addressof(empty))
+
+    # ---- logging ----------------------------------------------------------------------
+    def _log(self, status: int, text: str) -> None:
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        self.recent_log.append(f"[{label}] {text}")
+        self.logger.log(LEVELS[status] if 0 <= status < len(LEVELS) else logging.ERROR, "%s", text)
+
+    def log_tail(self, n: int = 10) -> str:
+        """The last ``n`` log messages, one a line (for error reports)."""
+        lines = list(self.recent_log)[-n:]
+        return "\n".join(f"  {line}" for line in lines) if lines else "  (no log messages)"
+
+    def _fail(self, call: str, error) -> CosimError:
+        return CosimError(f"{self.name}: {call} failed ({error}); last log messages:\n"
+                          f"{self.log_tail()}")
+
+    # ---- variables --------------------------------------------------------------------
+    def variable(self, name: str):
+        """The fmpy ``ScalarVariable`` called ``name``; unknown names list close matches."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise CosimError(f"{self.name} has no variable {name!r}"
+                             f"{close_matches(name, self.variables)}") from None
+
+    def names(self, causality: str, type_: str | None = "Real") -> list[str]:
+        """Names of the variables of ``causality`` (and ``type_``), in model order."""
+        return [v.name for v in self.description.modelVariables
+                if v.causality == causality and (type_ is None or v.type == type_)]
+
+    def set(self, name: str, value) -> None:
+        """Set one variable by name, with the call of its type (Real, Integer, Boolean, String)."""
+        var = self.variable(name)
+        s = self._slave
+        try:
+            if var.type == "Real":
+                value = float(value)
+                s.setReal([var.valueReference], [value])
+            elif var.type in ("Integer", "Enumeration"):
+                s.setInteger([var.valueReference], [int(value)])
+            elif var.type == "Boolean":
+                s.setBoolean([var.valueReference], [bool(value)])
+            else:
+                s.setString([var.valueReference], [str(value)])
+        except (TypeError, ValueError) as error:
+            raise CosimError(f"{self.name}.{name} = {value!r}: not a {var.type}") from error
+        except Exception as error:
+            raise self._fail(f"setting {name} = {value!r}", error) from error
+
+    def get(self, name: str):
+        """The value of one variable by name."""
+        var = self.variable(name)
+        getter = {"Real": self._slave.getReal, "Integer": self._slave.getInteger,
+                  "Enumeration": self._slave.getInteger, "Boolean": self._slave.getBoolean,
+                  "String": self._slave.getString}[var.type]
+        try:
+            return getter([var.valueReference])[0]
+        except Exception as error:
+            raise self._fail(f"getting {name}", error) from error
+
+    def value_references(self, names) -> ctypes.Array:
+        """A ctypes ``fmi2ValueReference`` array for the Real variables ``names``."""
+        refs = []
+        for name in names:
+            var = self.variable(name)
+            if var.type != "Real":
+                raise CosimError(f"{self.name}.{name} is {var.type}, not Real")
+            refs.append(var.valueReference)
+        return (ctypes.c_uint * max(len(refs), 1))(*refs)
+
+    # ---- calling sequence ---------------------------------------------------------------
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        """``fmi2SetupExperiment`` then ``fmi2EnterInitializationMode``."""
+        try:
+            self._slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self._slave.enterInitializationMode()
+        except Exception as error:
+            raise self._fail("initialisation", error) from error
+
+    def exit_initialization(self) -> None:
+        try:
+            self._slave.exitInitializationMode()
+        except Exception as error:
+            raise self._fail("fmi2ExitInitializationMode", error) from error
+
+    def fast_calls(self):
+        """``(set_real, do_step, get_real)``: raw entry points, status returned, not raised.
+
+        ``set_real(component, vr_array, n, values_address)`` and the same for ``get_real``
+        take the address of a C double array (``ctypes.addressof`` or a numpy buffer address);
+        ``do_step(component, t, h, 1)``.
+        """
+        dll = self._slave.dll
+        return (_GET_SET_REAL(("fmi2SetReal", dll)), _DO_STEP(("fmi2DoStep", dll)),
+                _GET_SET_REAL(("fmi2GetReal", dll)))
+
+    def step_error(self, status: int, time: float) -> CosimError:
+        """The error for a ``fmi2DoStep`` at ``time`` that returned ``status``."""
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        return CosimError(f"{self.name}: fmi2DoStep at t = {time:.9g} s returned {label}; "
+                          f"last log messages:\n{self.log_tail()}")
+
+    def terminate(self) -> None:
+        try:
+            self._slave.terminate()
+        except Exception as error:
+            raise self._fail("fmi2Terminate", error) from error
+
+    def reset(self) -> None:
+        """``fmi2Reset``: back to the instantiated state with the FMU's default values."""
+        try:
+            self._slave.reset()
+        except Exception as error:
+            raise self._fail("fmi2Reset", error) from error
+
+    def close(self) -> None:
+        """Free the instance (idempotent); its library and extracted files stay for reuse."""
+        if self._slave is not None and self._slave.component is not None:
+            try:  # the library stays loaded: see _extracted
+                self._slave.fmi2FreeInstance(self._slave.component)
+            except Exception:  # noqa: BLE001 - closing must not hide the original error
+                pass
+            self._slave.component = None
+        self._slave = None
+        if _INSTANCES.get(self.name) is self:
+            del _INSTANCES[self.name]
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return f"Fmu({str(self.path)!r}, {self.name!r})"
+
+
+def check_finite(name: str, value: float) -> float:
+    """``value`` as a float; a CosimError naming ``name`` when it is not a finite number."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise CosimError(f"{name} = {value!r} is not a number") from None
+    if not math.isfinite(value):
+        raise CosimError(f"{name} = {value!r} is not finite")
+    return value

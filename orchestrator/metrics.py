@@ -1,0 +1,141 @@
+"""Closed-loop performance measures: pure functions of sampled arrays.
+
+The tracking error is ``e = x - x_d`` taken from the same recorded row (plant ``x`` and the
+controller's shaped reference ``x_d``, both at ``t_k``), not the controller's ``e`` output,
+which belongs to the previous sample. Times are in s, errors in m, the command in V.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+#: |e| below this counts as settled (1 um)
+TOLERANCE = 1e-6
+
+
+def peak_abs(y) -> float:
+    """``max |y|`` (NaN for an empty array)."""
+    y = np.asarray(y, dtype=float)
+    return float(np.max(np.abs(y))) if y.size else math.nan
+
+
+def settle_time(t, e, tol: float = TOLERANCE) -> float:
+    """The time after which ``|e| < tol`` for good: the first sample of the final run of samples
+    below ``tol``; ``t[0]`` if every sample is, ``inf`` if the last one is not."""
+    t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
+    outside = np.flatnonzero(~(np.abs(e) < tol))  # NaN counts as outside
+    if outside.size == 0:
+        return float(t[0])
+    last = outside[-1]
+    return math.inf if last == len(t) - 1 else float(t[last + 1])
+
+
+def abs_at(t, e, when: float) -> float:
+    """``|e|`` at time ``when``, linearly interpolated; NaN outside the recorded span."""
+    t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
+    if not t[0] - 1e-12 <= when <= t[-1] + 1e-12:
+        return math.nan
+    return float(abs(np.interp(when, t, e)))
+
+
+def iae(t, e) -> float:
+    """Integral of ``|e|`` over ``t`` (trapezoidal rule), m.s."""
+    t, e = np.asarray(t, dtype=float), np.abs(np.asarray(e, dtype=float))
+    return float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)))
+
+
+def chattering(t, v, t_from: float = 0.0, deadband: float = 1e-9) -> float:
+    """Sign changes of the command increment ``dv`` per second from ``t_from`` on.
+
+    A smooth command changes direction a few times; a chattering one about every sample. Steps
+    with ``|dv| <= deadband`` (V) do not count as a direction.
+    """
+    t, v = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+    keep = t >= t_from
+    t, v = t[keep], v[keep]
+    if len(t) < 3 or not math.isfinite(t_from) or t[-1] <= t[0]:
+        return math.nan
+    dv = np.diff(v)
+    signs = np.sign(dv[np.abs(dv) > deadband])
+    return float(np.count_nonzero(signs[1:] != signs[:-1]) / (t[-1] - t[0]))
+
+
+def load_response(t, e, t_load: float, tol: float = TOLERANCE) -> tuple[float, float]:
+    """``(peak |e| from t_load on, time from t_load until |e| < tol for good)``."""
+    t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
+    after = t >= t_load - 1e-12
+    if not np.any(after):
+        return math.nan, math.nan
+    return peak_abs(e[after]), settle_time(t[after], e[after], tol) - t_load
+
+
+def closed_loop(t, x, x_d, v, t_load: float | None = None, tol: float = TOLERANCE) -> dict:
+    """Every measure of one run, as a flat dict (SI units, names say which).
+
+    With ``t_load`` the settle time, IAE and chattering are those before the load step and the
+    load measures are added. Chattering counts from the settle time on, or over the second half
+    of the window when the error never settles.
+    """
+    t, x, x_d, v = (np.asarray(a, dtype=float) for a in (t, x, x_d, v))
+    e = x - x_d
+    before = t < t_load if t_load is not None else np.ones(t.shape, bool)
+    t_settle = settle_time(t[before], e[before], tol)
+    # chattering after settling; a loop that never settles: over the second half of the window
+    t_from = t_settle if math.isfinite(t_settle) else 0.5 * (t[0] + t[before][-1])
+    out = {
+        "peak_abs_e_m": peak_abs(e[before]),
+        "settle_time_s": t_settle,
+        "abs_e_at_2s_m": abs_at(t, e, 2.0),
+        "abs_e_at_3s_m": abs_at(t, e, 3.0),
+        "peak_abs_v_V": peak_abs(v),
+        "iae_m_s": iae(t[before], e[before]),
+        "chattering_per_s": chattering(t[before], v[before], t_from),
+    }
+    if t_load is not None:
+        out["load_peak_abs_e_m"], out["load_recovery_s"] = load_response(t, e, t_load, tol)
+    return out
+
+
+def from_result(result, t_load: float | None = None, plant: str = "plant",
+                controller: str = "controller") -> dict:
+    """:func:`closed_loop` on a recorded :class:`~orchestrator.results.Result`."""
+    return closed_loop(result.time, result[f"{plant}.x"], result[f"{controller}.x_d"],
+                       result[f"{controller}.v"], t_load)
+
+
+#: column title and scale of each measure in the Markdown table
+_TABLE = {"peak_abs_e_m": ("peak abs e [um]", 1e6), "settle_time_s": ("settle [s]", 1.0),
+          "abs_e_at_2s_m": ("abs e(2 s) [um]", 1e6), "abs_e_at_3s_m": ("abs e(3 s) [um]", 1e6),
+          "peak_abs_v_V": ("peak abs v [V]", 1.0), "iae_m_s": ("IAE [um.s]", 1e6),
+          "chattering_per_s": ("dv sign changes [1/s]", 1.0),
+          "load_peak_abs_e_m": ("load peak abs e [um]", 1e6),
+          "load_recovery_s": ("load recovery [s]", 1.0)}
+
+
+def _cell(value: float) -> str:
+    if math.isnan(value):
+        return "n/a"
+    if math.isinf(value):
+        return "never"
+    return f"{value:.4g}"
+
+
+def to_markdown(table: dict[str, dict]) -> str:
+    """A Markdown table, one row per controller of ``{controller: metrics}``."""
+    keys = [k for k in _TABLE if any(k in m for m in table.values())]
+    lines = ["| controller | " + " | ".join(_TABLE[k][0] for k in keys) + " |",
+             "|---|" + "---|" * len(keys)]
+    for name, m in table.items():
+        cells = [_cell(m.get(k, math.nan) * _TABLE[k][1]) for k in keys]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def to_json(table: dict[str, dict]) -> str:
+    """JSON of ``{controller: metrics}`` in SI units; ``inf`` (never) becomes ``"never"`` and
+    NaN (not applicable) ``null``, since JSON has neither."""
+    clean = {name: {k: (v if math.isfinite(v) else ("never" if math.isinf(v) else None))
+                    for k, v in m.items()} for name, m in table.items()}
+    return json.dumps(clean, indent=2) + "\n"

@@ -1,0 +1,57 @@
+"""Shared fixtures: the project's FMUs, built once per test session into a temporary folder."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from orchestrator import build
+
+ROOT = Path(__file__).resolve().parent.parent
+#: model identifier -> build error text, for FMUs whose script exists but did not build
+BUILD_ERRORS: dict[str, str] = {}
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """A folder with every FMU whose script exists (AgcPlant.fmu and the controllers).
+
+    Controllers are written in parallel: one whose script is missing is left out, one that fails
+    to build is left out with its error kept, so the other FMUs' tests still run. A test that
+    needs a given FMU gets its path from :func:`require_fmu`.
+    """
+    out = tmp_path_factory.mktemp("fmus")
+    for name, (script, _) in build.FMUS.items():
+        if not (ROOT / script).is_file():
+            continue
+        try:
+            build.build_fmu(name, out)
+        except Exception as error:  # noqa: BLE001 - reported by require_fmu
+            BUILD_ERRORS[name] = f"{type(error).__name__}: {error}"
+    return out
+
+
+def require_fmu(fmu_dir: Path, name: str) -> Path:
+    """The path of ``name``.fmu in ``fmu_dir``: skips when its script does not exist yet, fails
+    when it exists but did not build."""
+    path = Path(fmu_dir) / f"{name}.fmu"
+    if name in BUILD_ERRORS:
+        pytest.fail(f"{name}.fmu did not build: {BUILD_ERRORS[name]}")
+    if not path.is_file():
+        pytest.skip(f"{name}.fmu not built (its script does not exist yet)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def p_controller_fmu(tmp_path_factory) -> Path:
+    """TestPController.fmu: a proportional controller on plain pythonfmu (tests/fixtures), the
+    stand-in for "any FMI 2.0 Co-Simulation FMU" in the orchestrator's tests."""
+    import contextlib
+    import io
+
+    from pythonfmu import FmuBuilder
+
+    out = tmp_path_factory.mktemp("fixture_fmus")
+    with contextlib.redirect_stdout(io.StringIO()):
+        path = FmuBuilder.build_FMU(ROOT / "tests" / "fixtures" / "p_controller_fmu.py", dest=out)
+    return Path(path)

@@ -1,0 +1,74 @@
+"""orchestrator.scenario: scenarios are data files with the issue's semantics."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import require_fmu
+from orchestrator import scenario
+from orchestrator.fmi import CosimError
+from orchestrator.system import agc_system
+
+
+def test_the_required_scenarios_exist():
+    assert {"step-up", "step-down", "load-step"} <= set(scenario.scenario_names())
+    up, down, load = (scenario.load(n) for n in ("step-up", "step-down", "load-step"))
+    assert (up.stop_time, up.inputs["controller.x_ref"]) == (3.0, 0.0)
+    assert [(e.time, e.variable, e.value) for e in up.events] == [(0.0, "controller.x_ref", 5e-4)]
+    assert down.start_values == {"plant": {"x_start": 5e-4}}
+    assert down.inputs["controller.x_ref"] == 5e-4 and down.events[0].value == 0.0
+    assert load.stop_time == 5.0
+    assert (2.5, "plant.F_load", 2e5) in [(e.time, e.variable, e.value) for e in load.events]
+    for s in scenario.all_scenarios():
+        assert s.description and "\n" not in s.description
+        assert s.step_size == 1e-3
+
+
+def test_value_at_follows_the_events():
+    load = scenario.load("load-step")
+    t = np.array([0.0, 1.0, 2.499, 2.5, 4.0])
+    np.testing.assert_array_equal(load.value_at("plant.F_load", t), [0, 0, 0, 2e5, 2e5])
+    assert load.event_times("plant.F_load") == [2.5]
+
+
+def test_unknown_scenario_lists_close_names():
+    with pytest.raises(CosimError, match="did you mean step-up"):
+        scenario.load("step-upp")
+
+
+def test_a_scenario_file_by_path(tmp_path):
+    path = tmp_path / "ramp.json"
+    path.write_text(json.dumps({"description": "d", "stop_time": 1.0,
+                                "events": [{"time": 0.5, "variable": "plant.F_load",
+                                            "value": 1.0}]}))
+    s = scenario.load(path)
+    assert s.name == "ramp" and s.step_size == 1e-3 and s.events[0].time == 0.5
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"stop_time": 1.0, "stoptime": 2.0}, "unknown keys stoptime"),
+    ({"description": "no stop time"}, "malformed"),
+    ({"stop_time": 1.0, "events": [{"time": "soon", "variable": "a.b", "value": 1}]},
+     "not a number"),
+    ({"stop_time": 1.0, "inputs": {"x_ref": 0.0}}, "INSTANCE.VARIABLE"),
+])
+def test_malformed_scenarios(data, message):
+    with pytest.raises(CosimError, match=message):
+        scenario.Scenario.from_dict("bad", data)
+
+
+def test_step_down_starts_at_rest_on_the_initial_values(fmu_dir, p_controller_fmu):
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu)
+    r = scenario.load("step-down").run(system, stop_time=0.01)
+    assert r.meta["scenario"] == "step-down"
+    assert r["plant.x"][0] == 5e-4 and r["plant.xdot"][0] == 0.0
+    assert r["controller.x_d"][0] == 5e-4    # x_ref(0-) applied before initialisation
+    assert r["controller.x_d"][1] == 0.0     # x_ref(0+) over the first step
+    assert r["controller.v"][1] < 0.0        # so the piston is driven down at once
+
+
+def test_system_start_values_win_over_the_scenario(fmu_dir, p_controller_fmu):
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
+                        plant_start={"x_start": 1e-4})
+    r = scenario.load("step-down").run(system, stop_time=0.01, step_size=5e-3)
+    assert r["plant.x"][0] == 1e-4 and len(r) == 3

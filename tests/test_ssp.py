@@ -1,0 +1,114 @@
+"""orchestrator.ssp: the exported archive is valid SSP 1.0 and says what the system is."""
+import zipfile
+from xml.etree import ElementTree as ET
+
+import pytest
+from fmpy import read_model_description
+from fmpy.ssp.ssd import read_ssd
+
+from conftest import require_fmu
+from orchestrator import ssp
+from orchestrator.fmi import CosimError
+from orchestrator.system import AGC_WIRING, agc_system
+
+NS = ssp.NS
+
+
+@pytest.fixture
+def archive(fmu_dir, p_controller_fmu, tmp_path):
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
+                        plant_start={"F_c": 3250.0}, controller_start={"Kp": 1500.0})
+    path = ssp.export_ssp(system, tmp_path / "loop.ssp", stop_time=2.0, step_size=5e-4,
+                          inputs={"controller.x_ref": 5e-4})
+    return path, system
+
+
+def ssd(path):
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("SystemStructure.ssd"))
+
+
+def parameters(path, name):
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read(f"resources/{name}.ssv"))
+    return {p.get("name"): float(p.find("ssv:Real", NS).get("value"))
+            for p in root.iterfind("ssv:Parameters/ssv:Parameter", NS)}
+
+
+def test_archive_validates_against_the_ssp_1_0_schemas(archive):
+    path, _ = archive
+    assert ssp.validate(path) == []
+    system = read_ssd(str(path))   # fmpy's reader, which validates the SSD itself
+    assert {c.name for c in system.system.elements} == {"plant", "controller"}
+
+
+def test_archive_holds_both_fmus_unchanged(archive):
+    path, system = archive
+    with zipfile.ZipFile(path) as z:
+        for comp in system.components.values():
+            assert z.read(f"resources/{comp.path.name}") == comp.path.read_bytes()
+
+
+def test_connections_connectors_and_units(archive):
+    path, system = archive
+    root = ssd(path)
+    assert root.get("version") == "1.0"
+    connections = {(c.get("startElement") + "." + c.get("startConnector"),
+                    c.get("endElement") + "." + c.get("endConnector"))
+                   for c in root.iterfind(".//ssd:Connection", NS)}
+    assert connections == set(AGC_WIRING)
+    plant = root.find(".//ssd:Component[@name='plant']", NS)
+    md = read_model_description(str(system.components["plant"].path))
+    for var in md.modelVariables:
+        if var.causality in ("input", "output"):
+            c = plant.find(f"ssd:Connectors/ssd:Connector[@name='{var.name}']", NS)
+            assert c.get("kind") == var.causality
+            assert c.find("ssc:Real", NS).get("unit") == var.unit
+    units = {u.get("name"): u.find("ssc:BaseUnit", NS).attrib
+             for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
+    assert units["Pa"] == {"kg": "1", "m": "-1", "s": "-2"}
+    assert units["m/s"] == {"m": "1", "s": "-1"}
+
+
+def test_parameter_values_and_default_experiment(archive):
+    path, _ = archive
+    plant, controller = parameters(path, "plant"), parameters(path, "controller")
+    assert plant["F_c"] == 3250.0 and plant["F_s"] == 3500.0   # a --set value, then defaults
+    assert controller == {"Kp": 1500.0, "v_max": 10.0, "x_ref": 5e-4}
+    root = ssd(path)
+    for comp in root.iterfind(".//ssd:Component", NS):
+        binding = comp.find("ssd:ParameterBindings/ssd:ParameterBinding", NS)
+        assert binding.get("source") == f"resources/{comp.get('name')}.ssv"
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    assert float(experiment.get("stopTime")) == 2.0
+    fixed = experiment.find(".//osp:FixedStepAlgorithm", NS)
+    assert float(fixed.get("baseStepSize")) == 5e-4
+
+
+def test_missing_fmu_and_bad_start_value(fmu_dir, p_controller_fmu, tmp_path):
+    system = agc_system(tmp_path / "AgcPlant.fmu", p_controller_fmu)
+    with pytest.raises(CosimError, match="not found"):
+        ssp.export_ssp(system, tmp_path / "x.ssp")
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
+                        plant_start={"F_cc": 1.0})
+    with pytest.raises(CosimError, match="no variable 'F_cc'"):
+        ssp.export_ssp(system, tmp_path / "x.ssp")
+
+
+def test_libcosim_loads_and_runs_it(archive):
+    """The test target of the issue: libcosim applies the parameter sets and steps the loop."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    path, _ = archive
+    execution = CosimExecution.from_ssp_file(ssp_path=str(path))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    slaves = {s.name.decode(): s.index for s in execution.slave_infos()}
+    assert set(slaves) == {"plant", "controller"}
+    assert execution.simulate_until(target_time=int(0.2e9))
+    refs = {v.name.decode(): v.reference for v in execution.slave_variables(slaves["plant"])}
+    x, f_c = observer.last_real_values(slaves["plant"], [refs["x"], refs["F_c"]])
+    assert f_c == 3250.0
+    assert 0.0 < x < 5e-4   # the controller, started on x_ref = 0.5 mm, drives the piston out
