@@ -98,6 +98,10 @@ class GuardedSlave(Fmi2Slave):
     def initialize(self) -> None:
         """Set the initial state and outputs from the (validated) parameters."""
 
+    def parameter_values(self) -> dict:
+        """``{name: value}`` of every parameter, the ``params`` mapping the physics takes."""
+        return {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
+
     def validate(self) -> list[str]:
         """Messages for impossible parameter values; the default checks each domain."""
         return [m for m in (domain_error(s.name, getattr(self, s.name), s.domain, s.limit)

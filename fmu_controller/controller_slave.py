@@ -43,19 +43,16 @@ class ControllerSlave(GuardedSlave):
         self.LOCALS = tuple(law.STATES)
         super().__init__(**kwargs)
 
-    def _parameters(self) -> dict:
-        return {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
-
     def validate(self) -> list[str]:
         errors = super().validate()  # domains (and magnitudes) of every parameter
-        return errors or list(self.LAW.validate(self._parameters()))
+        return errors or list(self.LAW.validate(self.parameter_values()))
 
     def initialize(self) -> None:
-        self.params = self._parameters()
+        self.params = self.parameter_values()
         self.LAW.reset(self, self.params, self.x_ref, self.x, self.xdot, self.p_L)
 
     def after_restore(self) -> None:
-        self.params = self._parameters()
+        self.params = self.parameter_values()
 
     def step(self, current_time, step_size):
         self.LAW.update(self, self.params, self.x_ref, self.x, self.xdot, self.p_L, step_size)

@@ -32,17 +32,14 @@ class AgcPlant(Fmi2Slave):
     )
 
     def validate(self):
-        return physics.validate_parameters(self._parameters())
-
-    def _parameters(self):
-        return {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
+        return physics.validate_parameters(self.parameter_values())
 
     def initialize(self):
-        self.params = self._parameters()
+        self.params = self.parameter_values()
         self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
 
     def after_restore(self):
-        self.params = self._parameters()
+        self.params = self.parameter_values()
 
     def step(self, current_time, step_size):
         state = (self.x, self.xdot, self.p_L, self.z)
