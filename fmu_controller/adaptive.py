@@ -68,12 +68,14 @@ Extensions (CONTROL-NOTES; each off in ``GAIN_SETS["paper"]``):
 * Load / lumped-force estimate (``omega_L`` > 0): from ``x, xdot, p_L`` at two samples and the
   exact ZOH model of ``(x, xdot, p_L)`` with ``(q, F)`` held (:mod:`.oil_column`; the volume
   ``A_c x + p_L V_t/(4 beta_e)`` row gives ``q``, the ``xdot`` row ``F``; the leakage integral
-  is exact, a trapezoid is not: ``C_t p_L`` at 1.8 MPa is 1.7 V of flow). ``F_load_hat`` follows
-  ``F - F_f_hat`` through a first-order filter of bandwidth ``omega_L`` (above 1e4 rad/s: the
-  one-step value, too noisy for a real sensor; the default 300 rad/s costs the load step
-  38.5 instead of 35.8 um, 44.6 instead of 34.1 with ``sample_delay`` = 1). It enters ``x3d`` and ``a2``: ``z2' = ... - (F_load - F_load_hat)/m_c``,
-  a disturbance that is zero for a constant load one sample after it appears (and absorbs
-  friction-model errors); V2' gains ``-z2 (F_load - F_load_hat)/m_c``, bounded and decaying.
+  is exact, a trapezoid is not: ``C_t p_L`` at 1.8 MPa is 1.7 V of flow). ``F_load_hat``
+  follows ``F - F_f_hat`` through a first-order filter of bandwidth ``omega_L`` (above 1e4
+  rad/s: the one-step value, unrealistic with sensor noise; the default 300 rad/s costs the
+  load step 38.5 instead of 35.8 um peak, 44.6 instead of 34.1 um with ``sample_delay`` = 1).
+  It enters ``x3d`` and ``a2``: ``z2' = ... - (F_load - F_load_hat)/m_c``, a disturbance that
+  decays as ``exp(-omega_L t)`` after a load step (zero one sample after it with the one-step
+  value) and absorbs friction-model errors; V2' gains ``-z2 (F_load - F_load_hat)/m_c``,
+  bounded and decaying.
 * Dead-band learning (``Gamma_u`` > 0): ``u_delivered = q/(D_p K_m)`` for the held ``v``
   drives a normalised-gradient fit of ``theta`` on the estimated branch; the inverse then
   never over-compensates the dead band (the relay that limit-cycles at x0.7 break points).
@@ -81,28 +83,29 @@ Extensions (CONTROL-NOTES; each off in ``GAIN_SETS["paper"]``):
   ``|z_hat| <= proj_ratio F_s/sigma0``, ``0 <= D_hat <= D_max``, break points keep their sign.
 
 Computation delay (``sample_delay`` = 1, Jacobi masters: libcosim, ``coupling="jacobi"``).
-Every slave steps from the outputs at ``t_k``, so over ``[t_k, t_k+1]`` the plant applies
-the previous output ``v_k-1`` (``s.v`` on entry to :func:`update`), and ``v_k`` only from
-``t_k+1``. The law is therefore evaluated one sample ahead: on the predicted state
-``X^_k+1 = Phi X_k + G_q q^ + G_F F^`` (:func:`.oil_column.predict`, the same exact ZOH model
-as the load estimate, ``X = (x, xdot, p_L)`` measured at ``t_k``), with ``q^ = D_p K_m
-DZ_theta^(v_k-1)`` (the sharp dead zone with the estimates, just refitted to the measured
-flow), ``F^ = F_f_hat + F_load_hat`` (the lumped force the load estimate recovered over the
-last step), the observer stepped to ``t_k+1`` first and the reference ``x_d(t_k+1)`` (the
-prefilter advanced first, ``x_ref`` held, which is what it holds at ``t_k+1``). The flow
-measured over ``[t_k-1, t_k]`` belongs to ``v_k-2``: ``v_last`` is the command applied, not the
-one computed. With the model exact the loop is the Gauss-Seidel loop one sample later: its
-eigenvalues are the Gauss-Seidel ones plus 0 (linear core: 0.873 both). The prediction
-error is small because it is one step, restarted from the measurement at every sample (not
-an open-loop model run): first order in the model error over one 1 ms step of the 339 Hz
-mode, e.g. with beta_e +20 % the mode is 9.5 % faster, 0.2 rad of phase over the step.
-Measured on the linear core (friction and dead band removed, no dead-band learning): stable
-over +-20 % beta_e with the slope known (radius <= 0.99), but +20 % slope with +20 % beta_e
-reaches 1.11 (0.98 in Gauss-Seidel); in the full loop the dead-band learning refits the dead
-zone to the measured flow every sample (63 % of the error), which cancels most of the flow
-error of the prediction: all model-error targets hold (tests/test_control_targets.py). Without the predictor a Jacobi master gives 1.23
-nominally (v saturates, ~1 mm off); the predictor in a Gauss-Seidel master (a sample too
-early) 1.17. Cost: one 3-row map and a second friction estimate per sample.
+Every slave steps from the outputs at ``t_k``, so over ``[t_k, t_k+1]`` the plant applies the
+previous output ``v_k-1`` (``s.v`` on entry to :func:`update`), and ``v_k`` only from
+``t_k+1``. The law is therefore evaluated one sample ahead: on the predicted state ``X^_k+1 =
+Phi X_k + G_q q^ + G_F F^`` (:func:`.oil_column.predict`, the same exact ZOH model as the load
+estimate, ``X = (x, xdot, p_L)`` measured at ``t_k``), with ``q^ = D_p K_m DZ_theta^(v_k-1)``
+(the sharp dead zone with the estimates, just refitted to the measured flow), ``F^ = F_f_hat +
+F_load_hat`` (the lumped force the load estimate recovered over the last step), the observer
+stepped to ``t_k+1`` first and the reference ``x_d(t_k+1)`` (the prefilter advanced first,
+``x_ref`` held, which is what it holds at ``t_k+1``). The flow measured over ``[t_k-1, t_k]``
+belongs to ``v_k-2``: ``v_last`` is the command applied, not the one computed. With the model
+exact the loop is the Gauss-Seidel loop one sample later: its eigenvalues are the Gauss-Seidel
+ones plus 0 (linear core: 0.873 both). The prediction error is small because it is one step,
+restarted from the measurement at every sample (not an open-loop model run): first order in the
+model error over one 1 ms step of the 339 Hz mode, e.g. with beta_e +20 % the mode is 9.5 %
+faster, 0.2 rad of phase over the step. Measured on the linear core (friction and dead band
+removed, no dead-band learning): stable over +-20 % beta_e with the slope known (radius <=
+0.98), but +20 % slope with +20 % beta_e reaches 1.11 (0.97 in Gauss-Seidel); in the full loop
+the dead-band learning refits the dead zone to the measured flow every sample (63 % of the
+error), which cancels most of the flow error of the prediction: all model-error targets hold
+(tests/test_control_targets.py). Without the predictor a Jacobi master gives 1.23 nominally (v
+saturates, ~1 mm off); the predictor in a Gauss-Seidel master (a sample too early) 1.17: the
+setting must match the master. Cost: one 3-row map and a second friction estimate, about 1.7 of
+12 us per sample.
 
 Gains (``"default"``, measured on the closed loop of ``orchestrator.direct``; radii and the
 kappa comparison with the one-step load estimate, omega_L = 1e9 rad/s):
@@ -112,15 +115,17 @@ worst over +-20 % slope and beta_e; x1.25 already reaches 1.12, x2 is unstable n
 (1.17): the z2-z3 pair sits at ``sqrt((1-kappa) alpha2)`` ~ 1500 rad/s, near the 339 Hz mode
 and half the 3142 rad/s Nyquist rate. kappa = 0.5: 0.25-0.75 keeps the radius below 0.985,
 kappa = 1 gives 1.22 (unstable with +20 % slope and beta_e), kappa = 0 costs the load step
-(54 instead of 36 um; 54 instead of 38.5 at omega_L = 300). mu0 = 1e-5 m/s (the paper's 0.01 read as mm/s), lambda1 = 13.
+(54 instead of 36 um; 54 instead of 38.5 at omega_L = 300). mu0 = 1e-5 m/s (the paper's 0.01
+read as mm/s), lambda1 = 13.
 The Lyapunov adaptation gains are 0 (each law is implemented and its sign checked in the
 tests): in SI the friction regressors are tiny (z2 ~ 10 um/s, z_hat ~ 5 um), so moving
 sigma0_hat by 10 %/s needs delta0 ~ 1e21; gamma1 = 1e-9, gamma2 = 1e8, Gamma = 1e-2 still meet
 every target but drift under the load step (alpha2_hat 3 % away from the truth on the
 nominal plant, b_l_hat to its bound), while the load and flow estimates already cancel
 those errors each sample. Gamma_u = 1e3 1/s (63 % of the flow error per sample) learns the
-dead band in a few samples; e0 = 1 mV (0.4 % of the dead band). With a 0.25 V dead band the static command
-per metre of error would be 3.2 kV/m, so without the inverse the band would cost 80 um.
+dead band in a few samples; e0 = 1 mV (0.4 % of the dead band). With a 0.25 V dead band the
+static command per metre of error would be 3.2 kV/m, so without the inverse the band would
+cost 80 um.
 ``GAIN_SETS["paper"]`` (Section 4 in SI; Gamma = 0 and e0 = 1 mV chosen, not given) fails:
 gamma1 = 0.02 drives beta_hat to its bound in 10 ms, mu0 = 0.01 m/s drives z_hat to its bound,
 and 3 V/m of position gain cannot hold the piston (tests/test_adaptive.py).
@@ -128,6 +133,7 @@ and 3 V/m of position gain cannot hold the piston (tests/test_adaptive.py).
 from __future__ import annotations
 
 import math
+
 from fmu_common.variables import Var, check_parameters
 from fmu_controller import common, oil_column, prefilter
 

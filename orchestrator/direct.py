@@ -7,8 +7,8 @@ loop, results written into preallocated numpy arrays.
 
 Row convention: row ``k`` is time ``t_k = k*dt``; it holds the plant state at ``t_k``, the
 shaped reference ``x_d(t_k)``, the error ``e_k = x(t_k) - x_d(t_k)``, and the command ``v_k``
-computed from the measurements at ``t_k``; ``u`` and ``F_f`` are the plant's dead-zone output
-and friction at ``t_k`` under the command it applies over ``[t_k, t_k + dt]``. The law's OUTPUTS
+computed from the measurements at ``t_k``; ``F_f`` is the plant's friction at ``t_k`` and ``u``
+its dead-zone output for the command it applies over ``[t_k, t_k + dt]``. The law's OUTPUTS
 (estimates) are recorded right after its sample at ``t_k``.
 
 Coupling (``delay``): 0 is Gauss-Seidel, ``v_k`` is applied over ``[t_k, t_k + dt]``; 1 is

@@ -30,11 +30,10 @@ NOT_SETTLED = {
     "BacksteppingController": "no integral action: it stops where its command falls into the "
                               "dead band (steady error of order 100 um, fmu_controller."
                               "backstepping); the same in any master",
-    "AdaptiveBacksteppingController": "tuned for Gauss-Seidel sampling (command applied in the "
-                                      "step it is computed for); libcosim's Jacobi exchange adds "
-                                      "one 1 ms sample of delay and the loop ends about 1 mm off "
-                                      "(fmpy master with coupling='jacobi': the same)",
 }
+#: Controller start values for a Jacobi master: the adaptive controller compensates the one
+#: sample of delay of the Jacobi exchange (fmu_controller.adaptive, "Computation delay").
+JACOBI_START = {"AdaptiveBacksteppingController": {"sample_delay": 1.0}}
 
 log_output_level(CosimLogLevel.ERROR)
 
@@ -80,11 +79,11 @@ class Loop:
         return dict(zip(names, self.observer.last_real_values(index, [vr[n] for n in names])))
 
 
-def fmpy_jacobi(plant, controller):
+def fmpy_jacobi(plant, controller, controller_start=None):
     """The same loop through the project's own master, Jacobi coupling: final plant state."""
     from orchestrator.system import agc_system
 
-    system = agc_system(plant, controller)
+    system = agc_system(plant, controller, controller_start=controller_start)
     result = system.run(STOP, STEP, inputs={"controller.x_ref": X_REF}, coupling="jacobi",
                         record=[f"plant.{n}" for n in PLANT_STATE], progress=False)
     return {n: float(result[f"plant.{n}"][-1]) for n in PLANT_STATE}
@@ -95,15 +94,16 @@ def libcosim_run(request, fmu_dir):
     """(controller name, paths, final plant state of the libcosim loop)."""
     plant = require_fmu(fmu_dir, "AgcPlant")
     controller = require_fmu(fmu_dir, request.param)
+    start = JACOBI_START.get(request.param, {})
     loop = Loop()
-    plant_slave, _ = loop.add_loop("", plant, controller)
+    plant_slave, _ = loop.add_loop("", plant, controller, controller_start=start)
     loop.run()
     return request.param, plant, controller, loop.values(plant_slave, PLANT_STATE)
 
 
 def test_libcosim_matches_the_project_master(libcosim_run):
     name, plant, controller, final = libcosim_run
-    ours = fmpy_jacobi(plant, controller)
+    ours = fmpy_jacobi(plant, controller, JACOBI_START.get(name))
     for variable in PLANT_STATE:
         scale = {"x": 1e-3, "xdot": 1e-3, "p_L": 1e6, "z": 1e-6}[variable]
         assert final[variable] == pytest.approx(ours[variable], rel=1e-9, abs=1e-9 * scale), \
@@ -123,7 +123,8 @@ def test_libcosim_loop_from_the_exported_ssp(libcosim_run, tmp_path):
     from orchestrator.system import agc_system
 
     name, plant, controller, final = libcosim_run
-    path = ssp.export_ssp(agc_system(plant, controller), tmp_path / f"{name}.ssp",
+    system = agc_system(plant, controller, controller_start=JACOBI_START.get(name))
+    path = ssp.export_ssp(system, tmp_path / f"{name}.ssp",
                           stop_time=STOP, step_size=STEP, inputs={"controller.x_ref": X_REF})
     execution = libcosim.CosimExecution.from_ssp_file(str(path))
     observer = CosimObserver.create_last_value()
