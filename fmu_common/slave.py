@@ -68,8 +68,10 @@ class GuardedSlave(Fmi2Slave):
             problem = pin_interpreter_state(self.resources)
         except Exception:  # never let an exception reach the binary
             problem = traceback.format_exc()
-        if problem:
-            self.log_warning(f"pythonfmu exit-crash workaround not applied: {problem}")
+        # Not logged here: the binary delivers messages queued in __init__ only at the next call,
+        # and its fmi2FreeInstance can crash on a message still queued. Told at the first call.
+        self._startup_warning = (f"pythonfmu exit-crash workaround not applied ({problem}): "
+                                 "this process may crash at exit") if problem else ""
         self._mode = "instantiated"
         self._time = 0.0
         self._failure = ""          # once set, every doStep is refused with this message
@@ -120,6 +122,9 @@ class GuardedSlave(Fmi2Slave):
 
     # ---- state machine ------------------------------------------------------------------
     def _guard(self, call: str, allowed: tuple) -> bool:
+        if self._startup_warning:
+            self.log_warning(self._startup_warning)
+            self._startup_warning = ""
         if self._mode in allowed:
             return True
         self.log_error(f"{call} is not allowed in mode '{self._mode}' (allowed in: "

@@ -146,3 +146,16 @@ def test_name_clash_with_a_base_attribute_is_rejected():
 
     with pytest.raises(ValueError, match="clashes"):
         Clash(instance_name="test")
+
+
+def test_a_startup_problem_is_told_at_the_first_call_not_in_init(monkeypatch):
+    # the binary can crash freeing an instance with a message still queued from __init__
+    import fmu_common.slave as slave_module
+    monkeypatch.setattr(slave_module, "pin_interpreter_state", lambda resources: "no symbol")
+    slave = AgcPlant(instance_name="test")
+    assert slave.log_queue == []
+    slave.setup_experiment(0.0)
+    assert [m.msg for m in slave.log_queue if m.status == 1] == [
+        "pythonfmu exit-crash workaround not applied (no symbol): this process may crash at exit"]
+    slave.enter_initialization_mode()
+    assert len(slave.log_queue) == 1
