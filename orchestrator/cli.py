@@ -28,7 +28,7 @@ from orchestrator import build as builder
 from orchestrator.fmi import CosimError, close_matches
 
 #: modules that register further subcommands; skipped when they do not exist
-PLUGINS = ("orchestrator.sweep",)
+PLUGINS = ("orchestrator.sweep", "orchestrator.report")
 LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_controller.backstepping",
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
@@ -121,11 +121,19 @@ def ensure_fmus(fmu_dir, controllers) -> Path:
     return folder
 
 
-def loop_system(fmu_dir: Path, controller: str, sets: dict, gains: str | None):
-    """The plant + ``controller`` system; ``--set`` values win over the gain set."""
+def loop_system(fmu_dir: Path, controller: str, sets: dict, gains: str | None,
+                coupling: str = "gauss-seidel"):
+    """The plant + ``controller`` system; ``--set`` values win over the gain set.
+
+    In a Jacobi master the command reaches the plant one step later; the adaptive controller
+    compensates that delay when told so (``sample_delay`` = 1, fmu_controller.adaptive), and a
+    mismatch is unstable, so ``coupling="jacobi"`` sets it unless ``--set`` gave a value.
+    """
     from orchestrator.system import agc_system
 
     controller_start = {**gain_set(controller, gains), **sets.get("controller", {})}
+    if coupling == "jacobi" and controller == "adaptive":
+        controller_start.setdefault("sample_delay", 1.0)
     return agc_system(fmu_dir / f"{builder.PLANT}.fmu",
                       fmu_dir / f"{builder.CONTROLLERS[controller]}.fmu",
                       plant_start=sets.get("plant", {}), controller_start=controller_start)
@@ -136,7 +144,7 @@ def simulate(args, controller: str, fmu_dir: Path):
     from orchestrator import metrics, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
-    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains)
+    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling)
     result = scenario.run(system, step_size=args.step, stop_time=args.stop_time,
                           coupling=args.coupling, meta={"controller": controller})
     loads = scenario.event_times("plant.F_load")
@@ -252,7 +260,7 @@ def _export_ssp(args):
     sets = parse_set(args.set)
     gain_set(args.controller, args.gains)
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
-    system = loop_system(fmu_dir, args.controller, sets, args.gains)
+    system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling)
     stop_time, step, inputs = 3.0, 1e-3, {}
     if s is not None:
         for instance, values in s.start_values.items():
@@ -274,6 +282,10 @@ def _(parser):
     parser.add_argument("--step", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
     parser.add_argument("--gains", default=None)
+    parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default="jacobi",
+                        help="how the tool that loads the SSP exchanges values: jacobi (libcosim "
+                             "and most SSP tools; sets the adaptive controller's sample_delay=1) "
+                             "or gauss-seidel")
 
 
 # ---- entry point ----------------------------------------------------------------------------

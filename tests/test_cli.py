@@ -164,3 +164,29 @@ def test_bad_arguments_fail_before_anything_is_built(capsys, tmp_path, monkeypat
                        "--set", "pump.F_c=1")
     assert_one_line_error(code, err, "no instance 'pump'")
     assert not (tmp_path / "dist").exists()
+
+
+def test_jacobi_coupling_tells_the_adaptive_controller_its_delay(capsys, fmu_dir, tmp_path):
+    """Without sample_delay = 1 the adaptive loop is unstable in a Jacobi master."""
+    require_fmu(fmu_dir, "AdaptiveBacksteppingController")
+    out = tmp_path / "jacobi.csv"
+    code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "adaptive",
+                       "--coupling", "jacobi", "--fmus", fmu_dir, "--output", out)
+    assert code == 0, err
+    result = read_csv(out)
+    assert abs(result["plant.x"][-1] - 0.5e-3) < 1e-6
+    assert np.max(np.abs(result["plant.x"] - result["controller.x_d"])) < 20e-6
+
+
+def test_export_ssp_is_for_a_jacobi_master_by_default(capsys, fmu_dir, tmp_path):
+    import re
+
+    for coupling, expected in (("jacobi", 1.0), ("gauss-seidel", 0.0)):
+        path = tmp_path / f"{coupling}.ssp"
+        code, _, err = agc(capsys, "export-ssp", "--controller", "adaptive", "--fmus", fmu_dir,
+                           "--output", path, "--coupling", coupling)
+        assert code == 0, err
+        with zipfile.ZipFile(path) as z:
+            ssv = z.read("resources/controller.ssv").decode()
+        value = re.search(r'name="sample_delay">\s*<ssv:Real value="([^"]+)"', ssv)
+        assert float(value.group(1) if value else 0.0) == expected
