@@ -90,6 +90,13 @@ class GuardedSlave(Fmi2Slave):
                            description=spec.description, initial=initial)
                 self.register_variable(var)
                 self._by_name[spec.name] = (spec, var)
+        # Hot paths of getReal/setReal: names by value reference, and the inputs with their
+        # limits (finite, so that a comparison refuses inf as well as NaN).
+        self._names_by_vr = [var.name for var in self.vars.values()]
+        self._fast_inputs = {
+            self._by_name[s.name][1].value_reference:
+                (s.name, min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max))
+            for s in self.INPUTS}
         # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
         # read in one C-level call for the rollback snapshot and the finiteness check.
         self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
@@ -223,10 +230,24 @@ class GuardedSlave(Fmi2Slave):
             setattr(self, name, value)
 
     # ---- variable access ------------------------------------------------------------------
+    def get_real(self, vrs):
+        try:
+            names = self._names_by_vr
+            return [getattr(self, names[vr]) for vr in vrs]
+        except Exception:
+            self.log_error(f"fmi2GetReal of {list(vrs)!r} failed:\n" + traceback.format_exc())
+            return [math.nan] * len(vrs)
+
     def set_real(self, vrs, values):
         try:
+            # an input within its limits: stored at once; anything else is checked in _set_one
+            fast = self._fast_inputs if self._mode != "terminated" else {}
             for vr, value in zip(vrs, values):
-                self._set_one(self.vars[vr], value)
+                entry = fast.get(vr)
+                if entry is not None and -entry[1] <= value <= entry[1]:
+                    setattr(self, entry[0], value)
+                else:
+                    self._set_one(self.vars[vr], value)
         except Exception:
             self.log_error("fmi2SetReal failed:\n" + traceback.format_exc())
 

@@ -159,3 +159,18 @@ def test_a_startup_problem_is_told_at_the_first_call_not_in_init(monkeypatch):
         "pythonfmu exit-crash workaround not applied (no symbol): this process may crash at exit"]
     slave.enter_initialization_mode()
     assert len(slave.log_queue) == 1
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e300, -1001.0])
+def test_the_set_real_fast_path_refuses_what_the_checks_refuse(value):
+    slave = started()
+    slave.set_real([vr(slave, "v")], [0.5])
+    slave.set_real([vr(slave, "v")], [value])
+    assert slave.v == 0.5 and "input v" in errors(slave)[-1]
+    assert slave.do_step(0.0, 1e-3) is False
+
+
+def test_get_real_of_an_unknown_reference_is_an_error_not_an_exception():
+    slave = started()
+    assert slave.get_real([vr(slave, "x"), 10_000])[1] != slave.get_real([vr(slave, "x")])[0]
+    assert "fmi2GetReal" in errors(slave)[-1]
