@@ -9,21 +9,18 @@ Prints, each the median of ``--repeats`` runs measured side by side (interleaved
 (c) the same FMUs stepped by libcosim (``libcosimpy``; its fixed-step algorithm is Jacobi);
 
 the ratios a/b and c/b, the real-time factor of (a), the start-up cost (loading both FMUs),
-the cost of single FMI calls through fmpy on empty FMUs (pythonfmu alone and with the project's
-GuardedSlave), a profile of (a) by layer, and the peak memory of a 60 s run with recording,
-measured in child processes (``ru_maxrss``: resident set of the whole process; ``tracemalloc``:
-Python heap allocations during the run).
+where a step of (a) goes (``bench_layers.py``: single FMI calls on empty FMUs, the master on
+empty FMUs, the slave classes called directly, a profile), and the peak memory of a 60 s run
+with recording, in a child process (peak resident set ``VmHWM``; ``--tracemalloc`` adds the
+Python heap peak of the run, slowly).
 
 Run: ``.venv/bin/python benchmarks/bench_loop.py [--fmus DIR] [--repeats 5] [--no-memory]``.
 """
 from __future__ import annotations
 
 import argparse
-import cProfile
-import ctypes
 import json
 import os
-import pstats
 import statistics
 import subprocess
 import sys
@@ -33,7 +30,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import bench_layers  # noqa: E402
 from orchestrator import build, scenario as scenarios  # noqa: E402
 from orchestrator.fmi import Fmu  # noqa: E402
 from orchestrator.system import AGC_WIRING, agc_system  # noqa: E402
@@ -41,39 +40,6 @@ from orchestrator.system import AGC_WIRING, agc_system  # noqa: E402
 CONTROLLER = build.CONTROLLERS["adaptive"]
 SCENARIO = "step-up"
 X_REF = 5e-4  # the step-up set-point
-
-EMPTY_RAW = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Real
-
-
-class BenchEmptyRaw(Fmi2Slave):
-    """One input, one output, a doStep that does nothing: pythonfmu alone."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.u = 0.0
-        self.y = 0.0
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("y", causality=Fmi2Causality.output))
-
-    def do_step(self, current_time, step_size):
-        return True
-'''
-EMPTY_GUARDED = '''
-from fmu_common.slave import GuardedSlave as Fmi2Slave
-from fmu_common.variables import Var
-
-
-class BenchEmptyGuarded(Fmi2Slave):
-    """One input, one output, an empty step behind the project's GuardedSlave."""
-
-    INPUTS = (Var("u", "1", 0.0, "input"),)
-    OUTPUTS = (Var("y", "1", 0.0, "output"),)
-
-    def step(self, current_time, step_size):
-        pass
-'''
-
 
 def median_time(function, repeats, clock=time.process_time):
     """Median seconds of ``function()``; by default CPU time of this process, which other
@@ -180,167 +146,33 @@ class CosimLoop:
         return self.observer.last_real_values(self.index["plant"], [self.vr["plant.x"]])[0]
 
 
-# ---- single FMI calls -----------------------------------------------------------------------------
-def build_empty(out: Path) -> dict:
-    from pythonfmu import FmuBuilder
-    import contextlib
-    import io
-
-    paths = {}
-    for name, text in (("BenchEmptyRaw", EMPTY_RAW), ("BenchEmptyGuarded", EMPTY_GUARDED)):
-        script = out / f"bench_{name[10:].lower()}_empty.py"
-        script.write_text(text)
-        files = [ROOT / "fmu_common"] if "Guarded" in name else []
-        with contextlib.redirect_stdout(io.StringIO()):
-            paths[name] = Path(FmuBuilder.build_FMU(script, dest=out / f"{name}.fmu",
-                                                    project_files=files))
-    return paths
-
-
-def call_costs(path: Path, n: int = 20000, repeats: int = 5) -> dict:
-    """Per-call seconds of doStep, getReal(1), setReal(1) through the master's raw entry points,
-    and of fmpy's convenience ``doStep``."""
-    fmu = Fmu(path, "bench")
-    fmu.setup(0.0)
-    fmu.exit_initialization()
-    set_real, do_step, get_real = fmu.fast_calls()
-    c = fmu.component
-    vr_u, vr_y = fmu.value_references(["u"]), fmu.value_references(["y"])
-    value = (ctypes.c_double * 1)(0.25)
-    address = ctypes.addressof(value)
-    state = {"t": 0.0}
-
-    def steps():
-        t, h = state["t"], 1e-3
-        for k in range(n):
-            do_step(c, t + k * h, h, 1)
-        state["t"] = t + n * h
-
-    def fmpy_steps():
-        t, h, slave = state["t"], 1e-3, fmu._slave
-        for k in range(n):
-            slave.doStep(t + k * h, h)
-        state["t"] = t + n * h
-
-    def gets():
-        for _ in range(n):
-            get_real(c, vr_y, 1, address)
-
-    def sets():
-        for _ in range(n):
-            set_real(c, vr_u, 1, address)
-
-    out = {name: median_time(f, repeats) / n for name, f in
-           (("doStep", steps), ("getReal(1)", gets), ("setReal(1)", sets),
-            ("fmpy FMU2Slave.doStep", fmpy_steps))}
-    fmu.close()
-    return out
-
-
-def empty_loop(path: Path, repeats: int) -> float:
-    """Seconds of a 3 s run of the master on two empty FMUs wired in a loop (y -> u both ways):
-    the master's own work plus 2 x (setReal, doStep, getReal) per step on no model."""
-    from orchestrator.system import System
-
-    system = System()
-    for name in ("e1", "e2"):
-        system.add_component(name, path)
-    system.connect("e1.y", "e2.u")
-    system.connect("e2.y", "e1.u")
-    system.run(0.01, 1e-3, progress=False)
-    return median_time(lambda: system.run(3.0, 1e-3, progress=False), repeats)
-
-
-def slave_costs(repeats: int) -> dict:
-    """Per-step microseconds of the two slave classes called directly in Python (no FMI):
-    ``step`` (the model), ``do_step`` minus ``step`` (GuardedSlave's guards, snapshot and
-    finiteness check), ``get_real`` of every output and ``set_real`` of every input."""
-    from fmu_controller.adaptive_backstepping_fmu import AdaptiveBacksteppingController
-    from fmu_plant.agc_plant_fmu import AgcPlant
-
-    out, n = {}, 3000
-    for cls in (AgcPlant, AdaptiveBacksteppingController):
-        def fresh():
-            s = cls(instance_name="bench", resources=None, logger=None)
-            s.setup_experiment(0.0)
-            s.enter_initialization_mode()
-            s.exit_initialization_mode()
-            return s
-        outs = [vr for vr, v in fresh().vars.items() if v.causality.name == "output"]
-        ins = [vr for vr, v in fresh().vars.items() if v.causality.name == "input"]
-        zeros = [0.0] * len(ins)
-
-        def run(method):  # a fresh instance each time: do_step refuses to go back in time
-            def steps():
-                call = getattr(fresh(), method)
-                for k in range(n):
-                    call(k * 1e-3, 1e-3)
-            return steps
-
-        step = median_time(run("step"), repeats) / n
-        do_step = median_time(run("do_step"), repeats) / n
-        s = fresh()
-        get = median_time(lambda: [s.get_real(outs) for _ in range(n)], repeats) / n
-        put = median_time(lambda: [s.set_real(ins, zeros) for _ in range(n)], repeats) / n
-        out[cls.__name__] = dict(step=step, guard=do_step - step, get=get, set=put,
-                                 n_out=len(outs), n_in=len(ins))
-    return out
-
-
-# ---- profile and memory ---------------------------------------------------------------------------
-LAYERS = (("plant physics (fmu_plant/physics.py)", ("fmu_plant",)),
-          ("control law (fmu_controller/*)", ("fmu_controller",)),
-          ("FMU layer: GuardedSlave (fmu_common/slave.py)", ("fmu_common",)),
-          ("FMU layer: pythonfmu (get_real/set_real, ...)", ("pythonfmu",)),
-          ("master loop (orchestrator/system.py)", ("orchestrator",)))
-
-
-def profile(loop: FmpyLoop) -> list[tuple[str, float]]:
-    """Own time (cProfile ``tottime``) of (a), by layer, as fractions of the profiled total."""
-    profiler = cProfile.Profile()
-    profiler.enable()
-    loop.run()
-    profiler.disable()
-    loop.reset()
-    stats = pstats.Stats(profiler).stats
-    total = sum(entry[2] for entry in stats.values())
-    shares = {name: 0.0 for name, _ in LAYERS}
-    other = 0.0
-    for (filename, _, _), entry in stats.items():
-        for name, markers in LAYERS:
-            if any(f"/{m}/" in filename for m in markers):
-                shares[name] += entry[2]
-                break
-        else:  # builtins (math.exp, ctypes calls: the FMI transitions themselves), numpy
-            other += entry[2]
-    rows = [(name, share / total) for name, share in shares.items()]
-    return rows + [("builtins and C calls (ctypes FMI transitions, math)", other / total)]
-
-
 def memory_child(fmu_dir: str, trace: bool) -> None:
     """In a child process: a 10 ms run (loads the FMUs and everything they import), then one
-    60 s step-up run with recording; print the resident-set figures (and tracemalloc's)."""
-    import resource
+    60 s step-up run with recording; print the resident-set figures (and tracemalloc's).
+
+    Peak RSS is ``VmHWM`` of /proc/self/status, not ``ru_maxrss``: on Linux a child's
+    ``ru_maxrss`` starts from its parent's high-water mark (inherited across fork and exec),
+    so it would report this benchmark's own 80 MiB instead of the child's.
+    """
     import tracemalloc
 
-    def rss():
+    def status(key):
         with open("/proc/self/status") as f:
-            return {l.split(":")[0]: int(l.split()[1]) for l in f if l.startswith("VmRSS")}["VmRSS"]
+            return next(int(line.split()[1]) for line in f if line.startswith(key + ":"))
 
     scenario = scenarios.load(SCENARIO)
     paths = Path(fmu_dir) / f"{build.PLANT}.fmu", Path(fmu_dir) / f"{CONTROLLER}.fmu"
-    start, clock = rss(), time.perf_counter()
+    start, clock = status("VmRSS"), time.perf_counter()
     scenario.run(agc_system(*paths), stop_time=0.01, progress=False)
     first = time.perf_counter() - clock
-    loaded = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    loaded = status("VmHWM")
     if trace:
         tracemalloc.start()
     result = scenario.run(agc_system(*paths), stop_time=60.0, progress=False)
     peak = tracemalloc.get_traced_memory()[1] if trace else 0
-    print(json.dumps({"rss_start_kib": start, "maxrss_loaded_kib": loaded, "first_run_s": first,
-                      "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                      "tracemalloc_peak": peak, "recording_bytes": result.data.nbytes,
-                      "rows": len(result)}))
+    print(json.dumps({"rss_start_kib": start, "hwm_loaded_kib": loaded, "first_run_s": first,
+                      "hwm_kib": status("VmHWM"), "tracemalloc_peak": peak,
+                      "recording_bytes": result.data.nbytes, "rows": len(result)}))
 
 
 def memory(fmu_dir: Path, trace: bool) -> dict:
@@ -404,45 +236,16 @@ def main():
           f"a {x_a[-1]:.4e}, b {reference['x'][-1]:.4e}, c {cosim.final_x():.4e}, "
           f"a with Jacobi coupling {jacobi['plant.x'][-1]:.4e} m")
 
-    print("\nsingle FMI calls through fmpy's ctypes entry points (as the master makes them):")
-    empty = build_empty(tmp)
-    calls = {}
-    for name, path in empty.items():
-        calls[name] = call_costs(path, repeats=R)
-        print(f"  {name:18s} " + ", ".join(f"{k} {1e6 * v:.1f} us" for k, v in calls[name].items()))
-    raw = calls["BenchEmptyRaw"]
-    fmi = 2 * (raw["doStep"] + raw["getReal(1)"] + raw["setReal(1)"])
-    master = empty_loop(empty["BenchEmptyRaw"], R) / 3000 - fmi
-    layer = slave_costs(R)
-    guards = sum(c["guard"] for c in layer.values())
-    access = sum(c["get"] + c["set"] for c in layer.values())
-    parts = [("model: (b), the plant and the law in one plain loop", cpu["b"] / 3000),
-             ("GuardedSlave do_step guards (both FMUs)", guards),
-             ("get_real of all outputs + set_real of the inputs, Python side",  access),
-             ("FMI transitions: 6 calls (pythonfmu binary + ctypes), empty", fmi),
-             ("master loop alone (empty FMUs, minus their calls)", master)]
-    print(f"\nwhere a step of (a) goes, CPU us per step = ms per simulated s (a = "
-          f"{1e3 * cpu['a'] / T:.1f}):")
-    for name, value in parts:
-        print(f"  {1e6 * value:6.1f}  {name}")
-    print(f"  {1e3 * cpu['a'] / T - 1e6 * sum(v for _, v in parts):6.1f}  rest (values per call in "
-          "the binary, the model's slave calls, cache effects, noise)")
-    for name, c in layer.items():
-        print(f"  {name}: step {1e6 * c['step']:.1f}, guards {1e6 * c['guard']:.1f}, get_real("
-              f"{c['n_out']}) {1e6 * c['get']:.1f}, set_real({c['n_in']}) {1e6 * c['set']:.1f} us")
-
-    print("\nwhere (a)'s time goes (cProfile own time; profiling inflates Python-heavy parts):")
-    for name, share in profile(fmpy_loop):
-        print(f"  {100 * share:5.1f} %  {name}")
+    bench_layers.report(fmpy_loop, cpu["a"] / 3000, cpu["b"] / 3000, tmp, R)
 
     if not args.no_memory:
         mem = memory(fmu_dir, args.tracemalloc)
         mib = 1 / 1024
         print(f"\n60 s run with recording ({mem['rows']} rows, {mem['recording_bytes'] / 2**20:.1f} "
-              f"MiB of data), child process: peak resident set (ru_maxrss) "
-              f"{mem['maxrss_kib'] * mib:.1f} MiB (target < 100 MiB); at start "
-              f"{mem['rss_start_kib'] * mib:.1f} MiB, after loading the FMUs (their imports) "
-              f"{mem['maxrss_loaded_kib'] * mib:.1f} MiB"
+              f"MiB of data), child process: peak resident set (VmHWM) "
+              f"{mem['hwm_kib'] * mib:.1f} MiB (target < 100 MiB); at start "
+              f"{mem['rss_start_kib'] * mib:.1f} MiB, peak after loading the FMUs (and their "
+              f"imports) {mem['hwm_loaded_kib'] * mib:.1f} MiB"
               + (f"; tracemalloc peak of the run {mem['tracemalloc_peak'] / 2**20:.1f} MiB"
                  if args.tracemalloc else ""))
         print(f"first start-up in a fresh process (load, instantiate, initialise both FMUs and "

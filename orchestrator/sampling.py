@@ -3,7 +3,9 @@
 A range is written as on the command line, ``plant.F_c=2000:3500`` (absolute bounds) or
 ``plant.F_c=x0.7:x1.3`` (factors of the nominal value, the FMU's start value). The defaults are
 the model-error ranges of the control study: LuGre friction and dead-zone break points x0.7..x1.3,
-dead-zone slopes and bulk modulus x0.8..x1.2, every other parameter at its nominal value.
+dead-zone slopes and bulk modulus x0.8..x1.2, every other parameter at its nominal value; the
+static friction F_s is drawn from no lower than the highest Coulomb friction F_c, so that every
+default sample is a plant the FMU accepts.
 
 Draws are reproducible: one :class:`numpy.random.Generator` seeded once, every sample drawn up
 front, so sample ``i`` of seed ``s`` is the same whichever worker runs it and in which order.
@@ -94,6 +96,13 @@ def default_ranges(nominal: dict) -> list[Range]:
             raise CosimError(f"default range: the plant has no parameter {name!r}")
         a, b = f_low * nominal[name], f_high * nominal[name]
         ranges.append(Range(name, min(a, b), max(a, b)))
+    # Static friction never below Coulomb friction (the plant refuses F_s < F_c): drawn
+    # independently, x0.7 of F_s under x1.3 of F_c would waste a sample in twelve.
+    by_name = {r.name: i for i, r in enumerate(ranges)}
+    if "plant.F_s" in by_name and "plant.F_c" in by_name:
+        f_s, f_c = ranges[by_name["plant.F_s"]], ranges[by_name["plant.F_c"]]
+        if f_s.low < f_c.high <= f_s.high:
+            ranges[by_name["plant.F_s"]] = Range(f_s.name, f_c.high, f_s.high)
     return ranges
 
 

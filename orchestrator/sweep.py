@@ -26,9 +26,7 @@ error, NaN, even a dead worker) becomes a row with its reason; it never stops th
 from __future__ import annotations
 
 import hashlib
-import inspect
 import logging
-import math
 import os
 import shutil
 import sys
@@ -42,7 +40,7 @@ import numpy as np
 from orchestrator import build, sampling, sweep_report
 from orchestrator.cli import command, ensure_fmus, parse_set
 from orchestrator.sweep_report import Progress, Table
-from orchestrator.fmi import CosimError
+from orchestrator.fmi import CosimError, close_matches
 
 #: control targets: |e| below metrics.TOLERANCE (1 um) from this time on, and no limit cycle
 SETTLE_BY = 2.5
@@ -123,7 +121,7 @@ def _reset(fmus: dict) -> None:
     for name, fmu in fmus.items():
         fmu.recent_log.clear()
         try:
-            fmu._slave.reset()
+            fmu.reset()
         except Exception:  # noqa: BLE001 - a broken instance is replaced, never reused
             for key, cached in list(_INSTANCES.items()):
                 if cached is fmu:
@@ -131,39 +129,14 @@ def _reset(fmus: dict) -> None:
             fmu.close()
 
 
-class _Borrowed:
-    """A cached instance lent to ``System.run``: everything is the instance's, except that
-    ``close()`` keeps it (the sweep resets it with fmi2Reset instead of unloading it)."""
-
-    def __init__(self, fmu):
-        self._fmu = fmu
-
-    def __getattr__(self, name):
-        return getattr(self._fmu, name)
-
-    def close(self):
-        pass
-
-
 def run_on(fmus: dict, system, scenario, step_size=None, stop_time=None,
            coupling="gauss-seidel"):
     """:meth:`Scenario.run` of ``system`` on already instantiated ``fmus`` ({instance: Fmu}).
 
-    The caller owns the instances and resets them. The master's own ``System.run`` does the
-    run: with ``instances=`` once it takes them, until then by lending it the instances where
-    it would load the FMUs (one sample at a time per worker process, so this is safe).
+    The caller owns the instances and resets them between samples (``System.run(instances=)``).
     """
-    from orchestrator import system as master
-
-    options = dict(step_size=step_size, stop_time=stop_time, coupling=coupling, progress=False)
-    if "instances" in inspect.signature(master.System.run).parameters:
-        return scenario.run(system, instances=fmus, **options)
-    loader = master.Fmu
-    master.Fmu = lambda path, name: _Borrowed(fmus[name])
-    try:
-        return scenario.run(system, **options)
-    finally:
-        master.Fmu = loader
+    return scenario.run(system, instances=fmus, step_size=step_size, stop_time=stop_time,
+                        coupling=coupling, progress=False)
 
 
 def sample_metrics(result, scenario) -> dict:
@@ -283,6 +256,7 @@ def _worker_plugin(ignore_interrupt: bool):
 
     class SweepWorker(WorkerPlugin):
         name = "agc-sweep-worker"
+        idempotent = True  # registered again by a later sweep: keep the first (no teardown)
 
         def setup(self, worker):
             import signal
@@ -355,7 +329,7 @@ def campaign(scenario: str, controller: str, samples: int, *, seed: int | None =
     for r in ranges:
         if r.name not in nominal:
             raise CosimError(f"--vary {r.name}: no such parameter"
-                             f"{sweep_report.close(r.name, nominal)}")
+                             f"{close_matches(r.name, nominal)}")
     draws = sampling.draw(ranges, samples, method, seed)
     out = Path(output_dir or Path("results") / f"sweep-{scenario}-{controller}")
     columns = (["sample"] + [r.name for r in ranges] + ["status", "reason"] + metric_names(job)

@@ -1,8 +1,8 @@
 """The outputs of a sweep (:mod:`orchestrator.sweep`): the table, the progress bar, the summary
 (percentiles, target fraction, failures, worst samples as command lines) and the plots.
 
-Pure functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``), so the
-summary of a finished table can be recomputed from its CSV.
+Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``): they do not
+care which worker ran a sample or in which order the rows completed.
 """
 from __future__ import annotations
 
@@ -17,12 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.fmi import close_matches
-
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
 WORST = 5
-
-close = close_matches
 
 
 class Table:

@@ -54,3 +54,14 @@ def test_draws_are_reproducible_and_within_the_ranges():
                 assert r.low <= sample[r.name] <= r.high
     with pytest.raises(CosimError):
         draw(ranges, 3, "sobol")
+
+
+def test_default_ranges_never_draw_static_below_coulomb_friction():
+    from orchestrator.sampling import default_ranges, draw
+    from fmu_plant.physics import DEFAULTS
+
+    ranges = default_ranges({f"plant.{k}": v for k, v in DEFAULTS.items()})
+    samples = draw(ranges, 200, "uniform", seed=3)
+    assert all(s["plant.F_s"] >= s["plant.F_c"] for s in samples)
+    by_name = {r.name: r for r in ranges}
+    assert by_name["plant.F_s"].high == 1.3 * DEFAULTS["F_s"]

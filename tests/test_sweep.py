@@ -123,3 +123,17 @@ def test_rows_are_on_disk_as_they_complete(tmp_path):
     assert [r["sample"] for r in rows] == [0, 1]
     with open(tmp_path / "samples.csv") as f:
         assert [float(r["plant.F_c"]) for r in csv.DictReader(f)] == [2.0, 0.1 + 0.2]
+
+
+def test_the_cli_runs_on_an_existing_scheduler(client, fmus, tmp_path, capsys):
+    address = client.scheduler.address
+    code = cli.main(["sweep", "--scenario", "step-up", "--controller", CONTROLLER,
+                     "--samples", "2", "--sampling", "uniform", "--seed", "3",
+                     "--vary", "plant.F_c=x0.8:x1.2", "--stop-time", str(STOP),
+                     "--fmus", str(fmus), "--scheduler", address, "--no-plots",
+                     "--output-dir", str(tmp_path)])
+    assert code == 0 and "2 of 2 samples finished: 2 ran" in capsys.readouterr().out
+    with open(tmp_path / "samples.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert all(2000.0 <= float(r["plant.F_c"]) <= 3000.0 for r in rows)
