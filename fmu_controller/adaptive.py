@@ -135,6 +135,7 @@ from __future__ import annotations
 import math
 
 from fmu_common.variables import Var, check_parameters
+from fmu_controller.common import coefficients
 from fmu_controller import common, oil_column, prefilter
 
 GAINS = (
@@ -230,13 +231,6 @@ def validate(p) -> list[str]:
         errors.append(f"sample_delay = {p['sample_delay']!r} must be 0 (Gauss-Seidel master) "
                       "or 1 (Jacobi master)")
     return errors
-
-
-def coefficients(p):
-    """``(alpha1, alpha2, alpha3)`` of ``x3' = alpha1 u - alpha2 x2 - alpha3 x3`` from ``p``."""
-    c = 4.0 * p["beta_e"] / (p["m_c"] * p["V_t"])
-    return (c * p["A_c"] * p["D_p"] * p["K_m"], c * p["A_c"] ** 2,
-            4.0 * p["beta_e"] * p["C_t"] / p["V_t"])
 
 
 def dead_zone_inverse(u_d, theta1, theta2, theta3, theta4, e0):

@@ -62,6 +62,7 @@ ratios times 10 (120, 250, 410) are as robust but stop twice as far away (about 
 from __future__ import annotations
 
 from fmu_common.variables import Var
+from fmu_controller.common import coefficients
 from fmu_controller import common, prefilter
 
 GAINS = (
@@ -82,13 +83,6 @@ GAIN_SETS = {
 def validate(p) -> list[str]:
     """Nothing beyond the domains of :data:`PARAMETERS` (every gain and nominal value > 0)."""
     return []
-
-
-def coefficients(p):
-    """``(alpha1, alpha2, alpha3)`` of ``x3' = alpha1 u - alpha2 x2 - alpha3 x3`` from ``p``."""
-    c = 4.0 * p["beta_e"] / (p["m_c"] * p["V_t"])
-    return (c * p["A_c"] * p["D_p"] * p["K_m"], c * p["A_c"] ** 2,
-            4.0 * p["beta_e"] * p["C_t"] / p["V_t"])
 
 
 def reset(s, p, x_ref, x, xdot, p_L) -> None:

@@ -61,3 +61,14 @@ PREFILTER_STATES = (
     Var("x_d_ddot", "m/s2", 0.0, "Prefilter state: second derivative of x_d"),
     Var("x_d_dddot", "m/s3", 0.0, "Prefilter state: third derivative of x_d"),
 )
+
+
+def coefficients(p):
+    """``(alpha1, alpha2, alpha3)`` of the paper's ``x3' = alpha1 u - alpha2 x2 - alpha3 x3``.
+
+    ``alpha1 = 4 beta_e A_c D_p K_m/(m_c V_t)``, ``alpha2 = 4 beta_e A_c^2/(m_c V_t)``,
+    ``alpha3 = 4 beta_e C_t/V_t``, from the nominal values in ``p``.
+    """
+    c = 4.0 * p["beta_e"] / (p["m_c"] * p["V_t"])
+    return (c * p["A_c"] * p["D_p"] * p["K_m"], c * p["A_c"] ** 2,
+            4.0 * p["beta_e"] * p["C_t"] / p["V_t"])

@@ -65,3 +65,17 @@ def test_reset_and_update_set_every_state_and_output(law):
     assert abs(s.v) <= p["v_max"]
     assert s.e == 2e-4 - x_d_at_t          # the error of the sample the command came from
     assert s.x_d > x_d_at_t                # x_d(t + dt): the prefilter has moved towards 5e-4
+
+
+def test_state_space_coefficients_match_the_plant():
+    """alpha2 is the oil-column mode squared; alpha1/alpha2 is the flow gain D_p K_m / A_c."""
+    import pytest
+    from fmu_common.variables import defaults
+    from fmu_controller.common import NOMINAL_HYDRAULICS, coefficients
+    from fmu_plant import physics
+
+    p = defaults(NOMINAL_HYDRAULICS)
+    alpha1, alpha2, alpha3 = coefficients(p)
+    assert alpha2 == pytest.approx(physics.hydraulic_natural_frequency(physics.DEFAULTS) ** 2)
+    assert alpha1 / alpha2 == pytest.approx(p["D_p"] * p["K_m"] / p["A_c"])
+    assert alpha3 == pytest.approx(4 * p["beta_e"] * p["C_t"] / p["V_t"])
