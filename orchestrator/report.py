@@ -1,0 +1,681 @@
+"""The control-performance report of issue 7: ``agc-cosim report`` writes ``docs/results.md``.
+
+``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
+[--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
+path of ``agc-cosim compare``: :func:`orchestrator.cli.loop_system`, the scenario files,
+:func:`orchestrator.metrics.closed_loop`) and writes the paper's numbers beside ours, the
+model-error and load-step tables, the figures and an account of what could not be reproduced.
+Every number of the Markdown comes from the runs (``--csv-dir`` keeps their trajectories).
+
+Two measures :mod:`orchestrator.metrics` lacks are here, as pure functions of sampled arrays:
+:func:`chatter_rms` (the command minus its 20 ms moving average, RMS) and :func:`limit_cycle`.
+"""
+from __future__ import annotations
+
+import datetime
+import math
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from itertools import product
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator import build as builder, metrics
+from orchestrator.cli import command, ensure_fmus, gain_set
+from orchestrator.fmi import CosimError
+
+TOL = metrics.TOLERANCE            # |e| < 1 um: settled
+SETTLE_BY = {"step-up": 2.0, "step-down": 2.2}   # nominal targets (paper Section 4)
+PEAK_MAX = 0.02e-3                 # nominal peak |e|, m
+MODEL_SETTLE_BY = 2.5              # model-error target, s
+LOAD_PEAK, LOAD_RECOVERY = 50e-6, 0.5
+CHATTER_MAX, CHATTER_WINDOW = 5e-3, 0.02   # V RMS of v minus its 20 ms moving average
+CHATTER_SPAN = 1.0                 # s at rest over which chattering is measured
+LC_WINDOW, LC_V_PP, LC_CHANGES = 0.5, 0.05, 4
+#: the paper's Section 4 (an experimental rig): peak |e| up/down [m]; settled (|e| < 1 um)
+#: from [s] or the steady deviation (time [s], |e| [m])
+PAPER = {"adaptive": dict(peak=(0.02e-3, 0.01e-3), settle=(2.0, 2.2)),
+         "backstepping": dict(peak=(0.14e-3, 0.17e-3), steady=(2.5, 0.08e-3)),
+         "pid": dict(peak=(0.18e-3, 0.27e-3), steady=(3.0, 0.1e-3))}
+#: model-error groups: plant parameters scaled together, and their two extremes
+GROUPS = {"friction": (("sigma0", "sigma1", "sigma2", "F_c", "F_s"), (1.3, 0.7)),
+          "break points": (("b_r", "b_l"), (1.3, 0.7)),
+          "slopes": (("m_r", "m_l"), (0.8, 1.2)),
+          "beta_e": (("beta_e",), (1.2, 0.8))}
+RECORD = ("plant.x", "controller.x_d", "controller.v")
+EXTRA = {"adaptive": ("controller.beta_hat", "controller.z_hat")}
+
+
+@dataclass(frozen=True)
+class Config:
+    controller: str
+    gains: str
+    coupling: str = "gauss-seidel"
+    sample_delay: float | None = None   # adaptive only; None: 1 in Jacobi (as cli.loop_system)
+
+    @property
+    def delay(self) -> float | None:
+        if self.controller != "adaptive" or self.coupling != "jacobi":
+            return None
+        return 1.0 if self.sample_delay is None else self.sample_delay
+
+    @property
+    def label(self) -> str:
+        same = self.gains != "default" and gain_set(self.controller, self.gains) == gain_set(
+            self.controller, "default")
+        text = f"{self.controller} / {self.gains}" + (" (= default)" if same else "")
+        if self.coupling == "jacobi":
+            text += " / jacobi" + ("" if self.delay is None else f", sample_delay {self.delay:g}")
+        return text
+
+
+@dataclass(frozen=True)
+class Case:
+    scenario: str
+    factors: tuple = ()            # ((group, factor), ...)
+
+    @property
+    def label(self) -> str:
+        return ", ".join(f"{g} x{f:g}" for g, f in self.factors) or "nominal"
+
+    def plant(self, nominal: dict) -> dict:
+        return {name: nominal[f"plant.{name}"] * f for g, f in self.factors
+                for name in GROUPS[g][0]}
+
+
+def slug(*labels) -> str:
+    """A file name from row labels (the CSV of a run is ``slug(config, case, scenario)``)."""
+    return re.sub(r"[^A-Za-z0-9.]+", "-", "--".join(labels)).strip("-")
+
+
+def model_errors(quick: bool) -> list[tuple]:
+    """Each group alone at both extremes, then the 16 corners of the four groups."""
+    single = [((g, f),) for g, (_, ext) in GROUPS.items() for f in ext]
+    corners = [tuple(zip(GROUPS, fs)) for fs in product(*(ext for _, ext in GROUPS.values()))]
+    return [single[1], corners[-1]] if quick else single + corners
+
+
+def plan(quick: bool, has_delay: bool) -> list[tuple[Config, Case]]:
+    nominal = [Case("step-up"), Case("step-down")]
+    errors = [Case(s, f) for f in model_errors(quick) for s in ("step-up", "step-down")]
+    if quick:
+        return ([(Config(c, "default"), k) for c in builder.CONTROLLERS for k in nominal[:1]]
+                + [(Config("adaptive", "default"), k) for k in nominal[1:] + errors[:1]
+                   + [Case("load-step")]]
+                + ([(Config("adaptive", "default", "jacobi"), nominal[0])] if has_delay else []))
+    configs = [Config("adaptive", g) for g in ("default", "paper_structure", "paper")] + [
+        Config("backstepping", g) for g in ("default", "paper")] + [
+        Config("pid", g) for g in ("default", "paper")]
+    runs = [(c, k) for c in configs for k in nominal + [Case("load-step")] + errors]
+    jacobi = [Config(c, "default", "jacobi") for c in builder.CONTROLLERS]
+    if has_delay:  # and the evidence that the delay must be compensated
+        runs += [(c, k) for c in jacobi for k in nominal + [Case("load-step")]
+                 + (errors if c.controller == "adaptive" else [])]
+        runs.append((Config("adaptive", "default", "jacobi", 0.0), nominal[0]))
+    return runs
+
+
+# ---- measures -----------------------------------------------------------------------------
+def chatter_rms(t, v, t_from: float, t_to: float = math.inf,
+                window: float = CHATTER_WINDOW) -> float:
+    """RMS of ``v`` minus its centred moving average over ``window`` s, for ``t_from <= t <
+    t_to`` (V).
+
+    A smooth command follows its average (a centred one cancels any linear trend); a
+    chattering one (a switching term across the dead band) swings around it every few samples.
+    """
+    t, v = np.asarray(t, float), np.asarray(v, float)
+    v = v[(t >= t_from) & (t < t_to)]
+    half = max(1, round(window / (t[1] - t[0]) / 2))
+    n = 2 * half + 1
+    if len(v) < n:
+        return math.nan
+    mean = np.convolve(v, np.ones(n) / n, mode="valid")
+    return float(np.sqrt(np.mean((v[half:len(v) - half] - mean) ** 2)))
+
+
+def limit_cycle(t, e, v, t_from: float, v_pp: float = LC_V_PP, tol: float = TOL,
+                changes: int = LC_CHANGES) -> dict:
+    """A sustained oscillation from ``t_from`` on: ``v`` swinging by more than ``v_pp`` with at
+    least ``changes`` sign changes of ``v - mean(v)`` in each half of the window, or ``|e|``
+    leaving ``tol`` at least twice (a steady offset leaves it once, a settled loop never)."""
+    t, e, v = (np.asarray(a, float) for a in (t, e, v))
+    keep = t >= t_from
+    t, e, v = t[keep], e[keep], v[keep]
+    ac = v - np.mean(v)
+    flips = np.flatnonzero(np.sign(ac[1:]) * np.sign(ac[:-1]) < 0)
+    half = len(v) // 2
+    sustained = min(np.count_nonzero(flips < half), np.count_nonzero(flips >= half)) >= changes
+    outside = np.abs(e) >= tol
+    excursions = int(outside[0]) + int(np.count_nonzero(outside[1:] & ~outside[:-1]))
+    swing = float(np.ptp(v)) if len(v) else math.nan
+    return dict(cycle=bool((swing > v_pp and sustained) or excursions >= 2), v_pp=swing,
+                v_flips=int(len(flips)), e_excursions=excursions)
+
+
+def run_metrics(t, x, x_d, v, t_load=None) -> dict:
+    """:func:`metrics.closed_loop` plus |e| at 2.2 and 2.5 s, chattering and limit cycle."""
+    t, x, x_d, v = (np.asarray(a, float) for a in (t, x, x_d, v))
+    m = metrics.closed_loop(t, x, x_d, v, t_load)
+    e = x - x_d
+    m["abs_e_at_2.2s_m"], m["abs_e_at_2.5s_m"] = metrics.abs_at(t, e, 2.2), metrics.abs_at(t, e, 2.5)
+    # chattering at rest: the last CHATTER_SPAN s before the load (or the end), and after it
+    t_rest = t_load if t_load is not None else t[-1] + 0.5 * (t[1] - t[0])
+    m["chatter_rms_V"] = chatter_rms(t, v, t_rest - CHATTER_SPAN, t_rest)
+    if t_load is not None:
+        m["load_chatter_rms_V"] = chatter_rms(t, v, t_load + LOAD_RECOVERY)
+    t_end = t[-1]
+    lc = limit_cycle(t, e, v, t_end - LC_WINDOW)
+    m["limit_cycle"], m["lc_v_pp_V"] = lc["cycle"], lc["v_pp"]
+    return m
+
+
+def passes(kind: str, scenario: str, m: dict) -> bool:
+    """Issue 7's target for a run of ``kind`` (nominal, model error, load)."""
+    if kind == "load":
+        return (m["load_peak_abs_e_m"] < LOAD_PEAK and m["load_recovery_s"] <= LOAD_RECOVERY
+                and not m["limit_cycle"])
+    if kind == "model error":
+        return m["settle_time_s"] <= MODEL_SETTLE_BY and not m["limit_cycle"]
+    return (m["peak_abs_e_m"] <= PEAK_MAX and m["settle_time_s"] <= SETTLE_BY[scenario]
+            and m["chatter_rms_V"] < CHATTER_MAX and not m["limit_cycle"])
+
+
+# ---- running ------------------------------------------------------------------------------
+def execute(config: Config, case: Case, fmu_dir: Path, nominal: dict, csv_dir=None) -> dict:
+    """One run: ``{"metrics", "data", "names"}`` (recorded columns) or ``{"error"}``."""
+    from orchestrator import cli, scenario as scenarios
+
+    scenario = scenarios.load(case.scenario)
+    sets = {"plant": case.plant(nominal),
+            "controller": {} if config.delay is None else {"sample_delay": config.delay}}
+    try:
+        system = cli.loop_system(fmu_dir, config.controller, sets, config.gains, config.coupling)
+        result = scenario.run(system, coupling=config.coupling, progress=False,
+                              record=RECORD + EXTRA.get(config.controller, ()))
+    except CosimError as error:
+        return {"error": str(error).splitlines()[0]}
+    if csv_dir is not None:
+        result.write_csv(Path(csv_dir) / f"{slug(config.label, case.label, case.scenario)}.csv")
+    loads = scenario.event_times("plant.F_load")
+    m = run_metrics(result.time, result["plant.x"], result["controller.x_d"],
+                    result["controller.v"], loads[0] if loads else None)
+    return {"metrics": m, "names": result.names, "data": result.data}
+
+
+def run_all(runs, fmu_dir: Path, csv_dir=None, jobs: int = 1) -> dict:
+    """``{(config, case): outcome}``; runs with equal start values are run once."""
+    from orchestrator.sampling import nominal_values
+
+    nominal = nominal_values(fmu_dir / f"{builder.PLANT}.fmu",
+                             fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu")
+    key = {(c, k): (c.controller, tuple(sorted(gain_set(c.controller, c.gains).items())),
+                    c.coupling, c.delay, k) for c, k in runs}
+    unique = list(dict.fromkeys(key[r] for r in runs))
+    first = {u: next(r for r in runs if key[r] == u) for u in unique}
+    work = [(*first[u], fmu_dir, nominal, csv_dir) for u in unique]
+    done, start = {}, time.perf_counter()
+
+    def note(i, u, out):
+        c, k = first[u]
+        m = out.get("metrics")
+        what = (f"peak {fmt_um(m['peak_abs_e_m'])} um, settled {fmt_s(m['settle_time_s'])}"
+                if m else f"failed: {out['error']}")
+        print(f"[{i + 1}/{len(unique)} {time.perf_counter() - start:5.1f} s] {c.label}, "
+              f"{k.scenario}, {k.label}: {what}", file=sys.stderr, flush=True)
+        done[u] = out
+
+    if jobs > 1:  # processes: every FMU in one process shares one interpreter lock
+        with ProcessPoolExecutor(jobs, mp_context=get_context("fork")) as pool:
+            for i, (u, out) in enumerate(zip(unique, pool.map(execute, *zip(*work)))):
+                note(i, u, out)
+    else:
+        for i, (u, args) in enumerate(zip(unique, work)):
+            note(i, u, execute(*args))
+    return {r: done[key[r]] for r in runs}
+
+
+# ---- formatting ---------------------------------------------------------------------------
+def fmt_um(value: float) -> str:
+    """Metres as micrometres: 3 significant digits, whole numbers from 1000 um."""
+    if value is None or math.isnan(value):
+        return "n/a"
+    if math.isinf(value):
+        return "never"
+    um = value * 1e6
+    return f"{um:.0f}" if abs(um) >= 1000 else f"{um:.3g}"
+
+
+def fmt_s(value: float) -> str:
+    return "never" if math.isinf(value) else "n/a" if math.isnan(value) else f"{value:.3f}"
+
+
+def fmt_mv(value: float) -> str:
+    """Volts as millivolts, 3 significant digits, whole numbers from 1000 mV."""
+    if math.isnan(value):
+        return "n/a"
+    return f"{value * 1e3:.0f}" if abs(value) >= 1.0 else f"{value * 1e3:.3g}"
+
+
+def yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def table(header, rows) -> list[str]:
+    return (["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            + ["| " + " | ".join(map(str, r)) + " |" for r in rows] + [""])
+
+
+# ---- the Markdown -------------------------------------------------------------------------
+class Report:
+    """The Markdown sections of ``results`` ({(Config, Case): outcome})."""
+
+    def __init__(self, results: dict):
+        self.results = results
+        self.configs = list(dict.fromkeys(c for c, _ in results))
+
+    def get(self, config, case):
+        out = self.results.get((config, case))
+        return None if out is None else out.get("metrics")
+
+    def cases(self, config, kind):
+        return [k for c, k in self.results if c == config and (k.factors != ()) == (
+            kind == "model error") and (k.scenario == "load-step") == (kind == "load")]
+
+    def nominal(self) -> list[str]:
+        rows = []
+        for c in self.configs:
+            for k in self.cases(c, "nominal"):
+                m, paper, i = self.get(c, k), PAPER[c.controller], int(k.scenario == "step-down")
+                t_at, dev = paper.get("steady", (paper.get("settle", (2.0, 2.2))[i], TOL))
+                cells = ["failed"] * 6 if m is None else [
+                    fmt_um(m["peak_abs_e_m"]), fmt_s(m["settle_time_s"]),
+                    fmt_um(m[f"abs_e_at_{t_at:g}s_m"]), fmt_mv(m["chatter_rms_V"]),
+                    yes(m["limit_cycle"]), yes(passes("nominal", k.scenario, m))]
+                settle = fmt_s(paper["settle"][i]) if "settle" in paper else "-"
+                rows.append([c.label, k.scenario, fmt_um(paper["peak"][i]), cells[0], settle,
+                             cells[1], f"{t_at:g}", ("<" if "settle" in paper else "")
+                             + fmt_um(dev), *cells[2:]])
+        return table(["configuration", "step", "paper: peak abs e [um]", "ours: peak abs e [um]",
+                      "paper: settled from [s]", "ours: settled from [s]", "t [s]",
+                      "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: v chatter [mV]",
+                      "limit cycle", "nominal target met"], rows)
+
+    def model_summary(self) -> list[str]:
+        rows = []
+        for c in self.configs:
+            ks = self.cases(c, "model error")
+            ms = [(k, self.get(c, k)) for k in ks]
+            if not ks:
+                continue
+            ok = [(k, m) for k, m in ms if m is not None]
+            worst = max(ok, key=lambda km: (km[1]["settle_time_s"], km[1]["peak_abs_e_m"]),
+                        default=None)
+            rows.append([c.label, len(ks), sum(passes("model error", k.scenario, m)
+                                               for k, m in ok),
+                         sum(m["limit_cycle"] for _, m in ok), len(ks) - len(ok),
+                         fmt_s(worst[1]["settle_time_s"]) if worst else "n/a",
+                         f"{worst[0].scenario}, {worst[0].label}" if worst else "n/a",
+                         fmt_um(max((m["peak_abs_e_m"] for _, m in ok), default=math.nan))])
+        return table(["configuration", "runs", "target met", "limit cycles", "failed runs",
+                      "worst settled from [s]", "worst case", "worst peak abs e [um]"], rows)
+
+    def model_cases(self, config) -> list[str]:
+        rows = []
+        for k in self.cases(config, "model error"):
+            m = self.get(config, k)
+            rows.append([k.label, k.scenario] + (["failed"] * 4 if m is None else [
+                fmt_um(m["peak_abs_e_m"]), fmt_s(m["settle_time_s"]), yes(m["limit_cycle"]),
+                yes(passes("model error", k.scenario, m))]))
+        return table(["case", "step", "peak abs e [um]", "settled from [s]", "limit cycle",
+                      "target met"], rows)
+
+    def load(self) -> list[str]:
+        rows = []
+        for c in self.configs:
+            for k in self.cases(c, "load"):
+                m = self.get(c, k)
+                rows.append([c.label] + (["failed"] * 6 if m is None else [
+                    fmt_um(m["peak_abs_e_m"]), fmt_um(m["load_peak_abs_e_m"]),
+                    fmt_s(m["load_recovery_s"]), fmt_mv(m["load_chatter_rms_V"]),
+                    yes(m["limit_cycle"]), yes(passes("load", k.scenario, m))]))
+        return table(["configuration", "peak abs e before the load [um]",
+                      "load: peak abs e [um]", "load: back within 1 um after [s]",
+                      "v chatter after recovery [mV]", "limit cycle", "load target met"], rows)
+
+    def summary(self) -> list[str]:
+        """Issue 7's targets for the adaptive controller with its default gains."""
+        rows, a = [], Config("adaptive", "default")
+        for k in self.cases(a, "nominal"):
+            m = self.get(a, k)
+            if m is None:
+                continue
+            rivals = [(c, self.get(c, k)) for c in self.configs if c.controller != "adaptive"
+                      and c.coupling == a.coupling and self.get(c, k) is not None]
+            best = min(rivals, key=lambda cm: cm[1]["peak_abs_e_m"], default=None)
+            rows += [[f"{k.scenario}: peak abs e <= {fmt_um(PEAK_MAX)} um",
+                      f"{fmt_um(m['peak_abs_e_m'])} um", yes(m["peak_abs_e_m"] <= PEAK_MAX)],
+                     [f"{k.scenario}: abs e < 1 um from {SETTLE_BY[k.scenario]:g} s",
+                      f"from {fmt_s(m['settle_time_s'])} s",
+                      yes(m["settle_time_s"] <= SETTLE_BY[k.scenario])],
+                     [f"{k.scenario}: no chattering (v chatter < {fmt_mv(CHATTER_MAX)} mV), "
+                      "no limit cycle", f"{fmt_mv(m['chatter_rms_V'])} mV, limit cycle "
+                      f"{yes(m['limit_cycle'])}",
+                      yes(m["chatter_rms_V"] < CHATTER_MAX and not m["limit_cycle"])]]
+            if best:
+                rows.append([f"{k.scenario}: smaller peak abs e than every baseline run",
+                             f"{fmt_um(m['peak_abs_e_m'])} vs {fmt_um(best[1]['peak_abs_e_m'])}"
+                             f" um ({best[0].label})",
+                             yes(m["peak_abs_e_m"] < best[1]["peak_abs_e_m"])])
+        for c in (a, Config("adaptive", "default", "jacobi")):
+            ks = [k for k in self.cases(c, "model error")]
+            ms = [self.get(c, k) for k in ks]
+            if ks:
+                met = sum(m is not None and passes("model error", k.scenario, m)
+                          for k, m in zip(ks, ms))
+                rows.append([f"{c.label}: model error, abs e < 1 um by {MODEL_SETTLE_BY:g} s, "
+                             "no limit cycle", f"{met} of {len(ks)} runs", yes(met == len(ks))])
+            for k in self.cases(c, "load"):
+                m = self.get(c, k)
+                if m is not None:
+                    rows.append([f"{c.label}: load step, peak < {fmt_um(LOAD_PEAK)} um, back "
+                                 f"within 1 um in {LOAD_RECOVERY:g} s",
+                                 f"{fmt_um(m['load_peak_abs_e_m'])} um, "
+                                 f"{fmt_s(m['load_recovery_s'])} s", yes(passes("load", "", m))])
+        return table(["target (adaptive controller, default gains)", "measured", "met"], rows)
+
+
+# ---- figures ------------------------------------------------------------------------------
+def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
+    """The paper's Figures 5 and 6 (and the load step) for the default and the paper gains,
+    plus ``abs-error.png``: |e| on a log scale against the 1 um band (plots.py has none)."""
+    from orchestrator import plots, scenario as scenarios
+    from orchestrator.results import Result
+
+    folder.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for (c, k), out in results.items():
+        if "data" in out and not k.factors and c.coupling == "gauss-seidel":
+            runs.setdefault(k.scenario, {})[c] = Result(out["names"], out["data"])
+    written = []
+    for scenario, by_config in runs.items():
+        s = scenarios.load(scenario)
+        for suffix, pick in (("", lambda c: c.gains == "default"),
+                             ("-paper", lambda c: c.gains != "default")):
+            chosen = {(c.controller if not suffix else c.label): r
+                      for c, r in by_config.items() if pick(c)}
+            if chosen:
+                t = next(iter(chosen.values())).time
+                path = plots.plot_runs(chosen, folder / f"{scenario}{suffix}.png",
+                                       title=f"{scenario}: {s.description}",
+                                       x_ref=(t, s.value_at("controller.x_ref", t)))
+                written.append((f"{scenario}, {'default' if not suffix else 'paper'} gains",
+                                path))
+    steps = [s for s in ("step-up", "step-down") if s in runs]
+    if steps:
+        written.append(("abs e on a log scale", _abs_error(runs, steps, folder / "abs-error.png")))
+    return written
+
+
+def _abs_error(runs, steps, path) -> Path:
+    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.plots set the Agg backend
+
+    from orchestrator.plots import COLOURS
+
+    fig, axes = plt.subplots(len(steps), 1, sharex=True, figsize=(8, 3.2 * len(steps)),
+                             constrained_layout=True, squeeze=False)
+    for ax, scenario in zip(axes[:, 0], steps):
+        drawn = set()
+        for i, (c, r) in enumerate(runs[scenario].items()):
+            if id(r.data) in drawn:  # a gain set equal to another one: the same run
+                continue
+            drawn.add(id(r.data))
+            e = np.abs(r["plant.x"] - r["controller.x_d"])
+            ax.semilogy(r.time, np.maximum(e, 1e-12) * 1e6, lw=1, label=c.label,
+                        color=COLOURS.get(c.controller) if c.gains == "default" else f"C{i + 3}")
+        ax.axhline(1.0, color="k", ls=":", lw=1, label="1 um")
+        ax.axvline(SETTLE_BY[scenario], color="k", ls="--", lw=0.8)
+        ax.set_ylim(1e-5, 1e4)
+        ax.set_ylabel("abs e [um]")
+        ax.set_title(f"{scenario}: abs(x - x_d), paper's settle time dashed")
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize="x-small", ncol=2, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---- the account --------------------------------------------------------------------------
+def account(rep: Report, nominal: dict) -> list[str]:
+    """Where the paper's numbers could not be reproduced and why, from the runs' numbers."""
+    up, load = Case("step-up"), Case("load-step")
+    out = []
+
+    def col(c, k, name):
+        r = rep.results.get((c, k), {})
+        return r["data"][:, r["names"].index(name)] if name in r.get("names", ()) else None
+
+    c = Config("backstepping", "paper")
+    m, x, g = rep.get(c, up), col(c, up, "plant.x"), gain_set("backstepping", "paper")
+    if m is not None and x is not None:
+        paper = PAPER["backstepping"]
+        out.append(f"- **The paper's gains read in SI leave the command in the dead band.** With "
+                   f"k1, k2, k3 = {g['k1']:g}, {g['k2']:g}, {g['k3']:g} the backstepping command "
+                   f"peaks at {fmt_mv(m['peak_abs_v_V'])} mV against a dead band from "
+                   f"{nominal['plant.b_l']:g} to {nominal['plant.b_r']:g} V: the piston moves "
+                   f"{fmt_um(float(np.max(np.abs(x - x[0]))))} um and the error stays at "
+                   f"{fmt_um(m['abs_e_at_3s_m'])} um at 3 s (paper: {fmt_um(paper['peak'][0])} um "
+                   f"peak, {fmt_um(paper['steady'][1])} um at {paper['steady'][0]:g} s).")
+    c = Config("adaptive", "paper")
+    m, beta, z = rep.get(c, up), col(c, up, "controller.beta_hat"), col(c, up, "controller.z_hat")
+    v_end, x_end = col(c, up, "controller.v"), col(c, up, "plant.x")
+    if m is not None and beta is not None:
+        t = rep.results[(c, up)]["data"][:, 0]
+        ratio = beta / beta[0]
+        far = float(ratio[np.argmax(np.abs(np.log(ratio)))])
+        t_far = float(t[np.argmax(np.abs(np.log(ratio)) >= 0.99 * abs(math.log(far)))])
+        out.append(f"- **gamma1 = {gain_set('adaptive', 'paper')['gamma1']:g} diverges.** In the "
+                   "paper's adaptive set beta_hat (1/alpha1) "
+                   f"runs to x{far:.3g} its nominal value by t = {t_far:.3f} s, where the "
+                   f"projection stops it, and mu0 = {gain_set('adaptive', 'paper')['mu0']:g} m/s "
+                   f"drives z_hat to {fmt_um(float(np.max(np.abs(z))))}"
+                   f" um against F_s/sigma0 = {fmt_um(nominal['plant.F_s'] / nominal['plant.sigma0'])}"
+                   f" um: the command ends at {float(v_end[-1]):.3g} V, the piston runs the wrong "
+                   f"way (x = {float(x_end[-1]) * 1e3:.3g} mm at {float(t[-1]):g} s) and the step-up "
+                   f"error peaks at {fmt_um(m['peak_abs_e_m'])} um (paper: "
+                   f"{fmt_um(PAPER['adaptive']['peak'][0])} um peak, < 1 um from "
+                   f"{PAPER['adaptive']['settle'][0]:g} s).")
+    c = Config("adaptive", "paper_structure")
+    m, ml, g = rep.get(c, up), rep.get(c, load), gain_set("adaptive", "paper_structure")
+    if m is not None:
+        errs = [(k, rep.get(c, k)) for k in rep.cases(c, "model error")]
+        text = (f"- **The paper's structure works with working gains, on the exact plant only.** "
+                f"Gain set paper_structure (kappa = 1, no load estimate, no dead-band learning, "
+                f"k1, k2, k3 = {g['k1']:g}, {g['k2']:g}, {g['k3']:g}, gamma1 = {g['gamma1']:g}, "
+                f"mu0 = {g['mu0']:g} m/s) peaks at "
+                f"{fmt_um(m['peak_abs_e_m'])} um and is within 1 um from "
+                f"{fmt_s(m['settle_time_s'])} s on step-up")
+        if errs:
+            met = sum(mm is not None and passes("model error", k.scenario, mm) for k, mm in errs)
+            lc = sum(mm is not None and mm["limit_cycle"] for _, mm in errs)
+            text += f"; with model error {met} of {len(errs)} runs meet the target ({lc} limit-cycle)"
+        if ml is not None:
+            text += (f"; under the 200 kN load it has no load estimate: the error reaches "
+                     f"{fmt_um(ml['load_peak_abs_e_m'])} um")
+        out.append(text + ".")
+    c = Config("pid", "default")
+    mu, md, ml = rep.get(c, up), rep.get(c, Case("step-down")), rep.get(c, load)
+    if mu is not None:
+        from fmu_controller import pid
+
+        g = pid.GAIN_SETS["default"]
+        text = (f"- **The paper's PID is a straw man.** The paper gives no PID gains; ours "
+                f"(Kp = {g['Kp']:g} V/m, Ki = {g['Ki']:g} V/(m.s), Kd = {g['Kd']:g}, tuned on the "
+                f"sampled loop, fmu_controller/pid.py) peaks at {fmt_um(mu['peak_abs_e_m'])} um "
+                + (f"(step-up) and {fmt_um(md['peak_abs_e_m'])} um (step-down) " if md else "")
+                + f"and is {fmt_um(mu['abs_e_at_3s_m'])} um off at 3 s, against the paper's "
+                  f"{' / '.join(map(fmt_um, PAPER['pid']['peak']))} um and "
+                  f"{fmt_um(PAPER['pid']['steady'][1])} um at {PAPER['pid']['steady'][0]:g} s")
+        errs = [(k, rep.get(c, k)) for k in rep.cases(c, "model error")]
+        if errs:
+            met = sum(mm is not None and passes("model error", k.scenario, mm) for k, mm in errs)
+            text += f"; it meets the model-error target in {met} of {len(errs)} runs"
+        if ml is not None:
+            text += (f"; under the load step it peaks at {fmt_um(ml['load_peak_abs_e_m'])} um and "
+                     f"is back within 1 um after {fmt_s(ml['load_recovery_s'])} s")
+        out.append(text + ". Its peak error is still larger than the adaptive controller's.")
+    m = rep.get(Config("backstepping", "default"), up)
+    if m is not None:
+        g = gain_set("backstepping", "default")
+        out.append(f"- **Traditional backstepping has no integral action**: with k1, k2, k3 = "
+                   f"{g['k1']:g}, {g['k2']:g}, {g['k3']:g} 1/s it "
+                   f"stops {fmt_um(m['abs_e_at_2.5s_m'])} um short at 2.5 s (paper: "
+                   f"{fmt_um(PAPER['backstepping']['steady'][1])} um), where "
+                   "the command falls into the dead band while the pressure holds against "
+                   "static friction.")
+    m, ml = rep.get(Config("adaptive", "default"), up), rep.get(Config("adaptive", "default"), load)
+    if m is not None:
+        out.append(f"- **Our adaptive numbers are not a confirmation of the paper's.** Its "
+                   f"{fmt_um(m['peak_abs_e_m'])} um peak (paper: {fmt_um(PAPER['adaptive']['peak'][0])}"
+                   " um) is a simulation with "
+                   "exact, noise-free sensors and a 4th-order prefiltered reference that the "
+                   "controller differentiates exactly; the paper's are from a test rig. The "
+                   "default gain set also adds what the paper lacks (CONTROL-NOTES.md): a load "
+                   "estimate, dead-band learning from the measured flow, kappa = "
+                   f"{gain_set('adaptive', 'default')['kappa']:g}.")
+    if ml is not None:
+        from orchestrator import scenario as scenarios
+
+        (F_load,) = [e.value for e in scenarios.load("load-step").events
+                     if e.variable == "plant.F_load"]
+        k_oil = 4 * nominal["plant.beta_e"] * nominal["plant.A_c"] ** 2 / nominal["plant.V_t"]
+        out.append(f"- **The load step has a physical floor.** {F_load / 1e3:g} kN on the oil "
+                   f"column ({k_oil:.3g} N/m) is {fmt_um(F_load / k_oil)} um of static compression, "
+                   "and the step rings the lightly damped oil-column mode within about one "
+                   "sample, before a sampled controller can act; the adaptive controller peaks at "
+                   f"{fmt_um(ml['load_peak_abs_e_m'])} um, "
+                   f"{ml['load_peak_abs_e_m'] * k_oil / F_load:.3g} times that. The paper shows "
+                   "no load case.")
+    jac = [(c, rep.get(c, up)) for c in rep.configs if c.coupling == "jacobi"]
+    if jac:
+        out.append("- **Jacobi coupling (libcosim's scheme: every FMU steps from the outputs at "
+                   "t_k, so the plant applies the command one step later).** Step-up: " + "; ".join(
+                       f"{c.label}: peak {fmt_um(m['peak_abs_e_m'])} um, limit cycle "
+                       f"{yes(m['limit_cycle'])}" for c, m in jac if m is not None) + ".")
+    return out + [""]
+
+
+# ---- the command --------------------------------------------------------------------------
+def _header(argv, wall: float, n_runs: int) -> list[str]:
+    def git(*a):
+        try:
+            return subprocess.run(["git", *a], capture_output=True, text=True, timeout=10,
+                                  cwd=builder.ROOT).stdout.strip()
+        except OSError:
+            return ""
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    if git("status", "--porcelain", "--untracked-files=no"):
+        commit += " with uncommitted changes"
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return ["# Control performance: the paper's claims against this co-simulation", "",
+            f"Generated by `agc-cosim {' '.join(argv)}` on {now}, git commit {commit}, on "
+            f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}): {n_runs} runs in {wall:.0f} s. Do not edit: "
+            "re-run the command.", "",
+            "Every run goes through the FMUs with the project's master (orchestrator.system, "
+            "the path of `agc-cosim compare`), 1 ms communication step, Gauss-Seidel coupling "
+            "unless the configuration says jacobi. e = x - x_d, both from the same recorded row "
+            "(x_d: the controller's shaped reference); um = micrometre. Configuration = "
+            "controller / gain set (fmu_controller.*.GAIN_SETS).", ""]
+
+
+def _method() -> list[str]:
+    return ["## How it is measured", "",
+            f"- peak abs e: max abs(e) over the run (before the load step in load-step); "
+            f"settled from: the first sample after which abs(e) < {fmt_um(TOL)} um to the end "
+            "(0.000: it never reached 1 um; never: it is outside at the end).",
+            f"- v chatter: RMS of v minus its centred {CHATTER_WINDOW * 1e3:g} ms moving average over the "
+            f"last {CHATTER_SPAN:g} s of the run, with the reference at rest (load-step: before "
+            f"the load, and from {LOAD_RECOVERY:g} s after it to the end); below {fmt_mv(CHATTER_MAX)} mV (2 % of the "
+            "dead band) the command is smooth.",
+            f"- limit cycle: in the last {LC_WINDOW:g} s, v swings by more than "
+            f"{fmt_mv(LC_V_PP)} mV peak to peak with at least {LC_CHANGES} sign changes of "
+            "v - mean(v) in each half of that window, or abs(e) leaves the 1 um band at least "
+            "twice (a steady offset leaves it once).",
+            "- model error: the plant alone changed (`--set plant.NAME=...`), the controller keeps "
+            "the nominal values. Each group alone at both extremes (friction = sigma0, sigma1, "
+            "sigma2, F_c, F_s x1.3 / x0.7; break points b_r, b_l x1.3 / x0.7; slopes m_r, m_l "
+            "x0.8 / x1.2; beta_e x1.2 / x0.8), then the 16 corners of the four groups at their "
+            "extremes; each on step-up and step-down.", ""]
+
+
+def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir=None,
+             jobs=1, argv=()) -> dict:
+    """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome})."""
+    from fmpy import read_model_description
+
+    from orchestrator.sampling import nominal_values
+
+    start = time.perf_counter()
+    ctrl = fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu"
+    has_delay = any(v.name == "sample_delay"
+                    for v in read_model_description(str(ctrl)).modelVariables)
+    runs = plan(quick, has_delay)
+    results = run_all(runs, fmu_dir, csv_dir, jobs)
+    rep = Report(results)
+    figs = figures(results, figure_dir)
+    wall = time.perf_counter() - start
+    n = len({id(v) for v in results.values()})
+    rel = Path(os.path.relpath(figure_dir, output.parent))
+    errors_by = [c for c in rep.configs if rep.cases(c, "model error")]
+    lines = _header(argv, wall, n) + ["## Targets of issue 7", ""] + rep.summary() + [
+        "## Nominal plant: the paper's Section 4 beside ours", "",
+        "The paper's columns are its Figures 5 and 6 (an experimental rig, its own gains); t is "
+        "the time of the paper's steady-state statement (adaptive: < 1 um from t).", ""] \
+        + rep.nominal() + ["## Model error", ""] + rep.model_summary()
+    for c in errors_by:
+        body = [f"### {c.label}", ""] + rep.model_cases(c)
+        lines += body if c == Config("adaptive", "default") else (
+            ["<details><summary>" + c.label + ": every case</summary>", ""] + body[2:]
+            + ["</details>", ""])
+    lines += ["## Rolling load (load-step: 0.5 mm step, 200 kN at 2.5 s)", ""] + rep.load()
+    if not has_delay:
+        lines += ["The controller FMU has no sample_delay parameter: no Jacobi case.", ""]
+    lines += ["## Figures", ""] + [f"![{title}]({(rel / p.name).as_posix()})" + "\n"
+                                    for title, p in figs]
+    lines += ["## Where the paper's numbers could not be reproduced, and why", ""] \
+        + account(rep, nominal_values(fmu_dir / f"{builder.PLANT}.fmu", ctrl)) + _method()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text("\n".join(lines))
+    print(f"wrote {output} and {len(figs)} figures in {figure_dir} ({n} runs, {wall:.0f} s)",
+          file=sys.stderr)
+    return results
+
+
+@command("report", "run every case and write the control-performance report (docs/results.md)")
+def _report(args):
+    fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
+    argv = ["report"] + (["--quick"] if args.quick else [])
+    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv)
+
+
+@_report.configure
+def _(parser):
+    parser.add_argument("--fmus", type=Path, default=None,
+                        help="folder with the FMUs (default dist/, built if missing)")
+    parser.add_argument("--output", type=Path, default=Path("docs/results.md"))
+    parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
+    parser.add_argument("--quick", action="store_true", help="a small subset (tests)")
+    parser.add_argument("--csv-dir", type=Path, default=None,
+                        help="also write every run's recording as CSV here")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (default: up to 2)")
