@@ -15,6 +15,13 @@ import numpy as np
 TOLERANCE = 1e-6
 
 
+#: chattering: RMS of v about its centred 20 ms moving average, over the last CHATTER_SPAN s at
+#: rest (before the load step, or the end of the run)
+CHATTER_WINDOW, CHATTER_SPAN = 0.02, 1.0
+#: limit cycle, judged over the last LC_WINDOW s of the run: see :func:`limit_cycle`
+LC_WINDOW, LC_V_PP, LC_CHANGES = 0.5, 0.05, 4
+
+
 def peak_abs(y) -> float:
     """``max |y|`` (NaN for an empty array)."""
     y = np.asarray(y, dtype=float)
@@ -46,20 +53,48 @@ def iae(t, e) -> float:
     return float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)))
 
 
-def chattering(t, v, t_from: float = 0.0, deadband: float = 1e-9) -> float:
-    """Sign changes of the command increment ``dv`` per second from ``t_from`` on.
+def chatter_rms(t, v, t_from: float, t_to: float = math.inf,
+                window: float = CHATTER_WINDOW) -> float:
+    """RMS of ``v`` minus its centred moving average over ``window`` s, for ``t_from <= t <
+    t_to`` (V): the chattering of the command.
 
-    A smooth command changes direction a few times; a chattering one about every sample. Steps
-    with ``|dv| <= deadband`` (V) do not count as a direction.
+    A smooth command follows its average (a centred one cancels any linear trend); a
+    chattering one (a switching term across the dead band) swings around it every few samples.
+    Counting direction changes instead would score a harmless 0.3 mV ripple as chattering.
     """
-    t, v = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
-    keep = t >= t_from
-    t, v = t[keep], v[keep]
-    if len(t) < 3 or not math.isfinite(t_from) or t[-1] <= t[0]:
+    t, v = np.asarray(t, float), np.asarray(v, float)
+    v = v[(t >= t_from) & (t < t_to)]
+    if len(t) < 2:
         return math.nan
-    dv = np.diff(v)
-    signs = np.sign(dv[np.abs(dv) > deadband])
-    return float(np.count_nonzero(signs[1:] != signs[:-1]) / (t[-1] - t[0]))
+    half = max(1, round(window / (t[1] - t[0]) / 2))
+    n = 2 * half + 1
+    if len(v) < n:
+        return math.nan
+    mean = np.convolve(v, np.ones(n) / n, mode="valid")
+    return float(np.sqrt(np.mean((v[half:len(v) - half] - mean) ** 2)))
+
+
+def limit_cycle(t, e, v, t_from: float, v_pp: float = LC_V_PP, tol: float = TOLERANCE,
+                changes: int = LC_CHANGES) -> dict:
+    """A sustained oscillation from ``t_from`` on: ``v`` swinging by more than ``v_pp`` with at
+    least ``changes`` sign changes of ``v - mean(v)`` in each half of the window, or ``|e|``
+    leaving ``tol`` at least twice (a steady offset leaves it once, a settled loop never).
+
+    Returns ``dict(cycle, v_pp, v_flips, e_excursions)``.
+    """
+    t, e, v = (np.asarray(a, float) for a in (t, e, v))
+    keep = t >= t_from
+    t, e, v = t[keep], e[keep], v[keep]
+    ac = v - np.mean(v) if len(v) else v
+    flips = np.flatnonzero(np.sign(ac[1:]) * np.sign(ac[:-1]) < 0)
+    half = len(v) // 2
+    sustained = min(np.count_nonzero(flips < half), np.count_nonzero(flips >= half)) >= changes
+    outside = np.abs(e) >= tol
+    excursions = int(outside[0]) + int(np.count_nonzero(outside[1:] & ~outside[:-1])) \
+        if len(e) else 0
+    swing = float(np.ptp(v)) if len(v) else math.nan
+    return dict(cycle=bool((swing > v_pp and sustained) or excursions >= 2), v_pp=swing,
+                v_flips=int(len(flips)), e_excursions=excursions)
 
 
 def load_response(t, e, t_load: float, tol: float = TOLERANCE) -> tuple[float, float]:
@@ -74,24 +109,24 @@ def load_response(t, e, t_load: float, tol: float = TOLERANCE) -> tuple[float, f
 def closed_loop(t, x, x_d, v, t_load: float | None = None, tol: float = TOLERANCE) -> dict:
     """Every measure of one run, as a flat dict (SI units, names say which).
 
-    With ``t_load`` the settle time, IAE and chattering are those before the load step and the
-    load measures are added. Chattering counts from the settle time on, or over the second half
-    of the window when the error never settles.
+    With ``t_load`` the settle time and IAE are those before the load step and the load
+    measures are added. Chattering (:func:`chatter_rms`) is measured over the last
+    :data:`CHATTER_SPAN` s at rest, before the load step or the end; the limit cycle
+    (:func:`limit_cycle`) over the last :data:`LC_WINDOW` s of the run.
     """
     t, x, x_d, v = (np.asarray(a, dtype=float) for a in (t, x, x_d, v))
     e = x - x_d
     before = t < t_load if t_load is not None else np.ones(t.shape, bool)
-    t_settle = settle_time(t[before], e[before], tol)
-    # chattering after settling; a loop that never settles: over the second half of the window
-    t_from = t_settle if math.isfinite(t_settle) else 0.5 * (t[0] + t[before][-1])
+    t_rest = t_load if t_load is not None else t[-1] + 0.5 * (t[1] - t[0])
     out = {
         "peak_abs_e_m": peak_abs(e[before]),
-        "settle_time_s": t_settle,
+        "settle_time_s": settle_time(t[before], e[before], tol),
         "abs_e_at_2s_m": abs_at(t, e, 2.0),
         "abs_e_at_3s_m": abs_at(t, e, 3.0),
         "peak_abs_v_V": peak_abs(v),
         "iae_m_s": iae(t[before], e[before]),
-        "chattering_per_s": chattering(t[before], v[before], t_from),
+        "chatter_rms_V": chatter_rms(t, v, t_rest - CHATTER_SPAN, t_rest),
+        "limit_cycle": limit_cycle(t, e, v, t[-1] - LC_WINDOW, tol=tol)["cycle"],
     }
     if t_load is not None:
         out["load_peak_abs_e_m"], out["load_recovery_s"] = load_response(t, e, t_load, tol)
@@ -109,12 +144,16 @@ def from_result(result, t_load: float | None = None, plant: str = "plant",
 _TABLE = {"peak_abs_e_m": ("peak abs e [um]", 1e6), "settle_time_s": ("settle [s]", 1.0),
           "abs_e_at_2s_m": ("abs e(2 s) [um]", 1e6), "abs_e_at_3s_m": ("abs e(3 s) [um]", 1e6),
           "peak_abs_v_V": ("peak abs v [V]", 1.0), "iae_m_s": ("IAE [um.s]", 1e6),
-          "chattering_per_s": ("dv sign changes [1/s]", 1.0),
+          "chatter_rms_V": ("v chatter RMS [mV]", 1e3),
+          "limit_cycle": ("limit cycle", 1.0),
           "load_peak_abs_e_m": ("load peak abs e [um]", 1e6),
           "load_recovery_s": ("load recovery [s]", 1.0)}
 
 
-def _cell(value: float) -> str:
+def _cell(value, scale: float = 1.0) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    value = value * scale
     if math.isnan(value):
         return "n/a"
     if math.isinf(value):
@@ -128,7 +167,7 @@ def to_markdown(table: dict[str, dict]) -> str:
     lines = ["| controller | " + " | ".join(_TABLE[k][0] for k in keys) + " |",
              "|---|" + "---|" * len(keys)]
     for name, m in table.items():
-        cells = [_cell(m.get(k, math.nan) * _TABLE[k][1]) for k in keys]
+        cells = [_cell(m.get(k, math.nan), _TABLE[k][1]) for k in keys]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

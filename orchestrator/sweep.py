@@ -44,11 +44,7 @@ from orchestrator.fmi import CosimError, close_matches
 
 #: control targets: |e| below metrics.TOLERANCE (1 um) from this time on, and no limit cycle
 SETTLE_BY = 2.5
-#: a limit cycle: a sustained oscillation while the reference is at rest. Judged over the last
-#: LC_WINDOW s before the load step (or the end) in which x_d stays within 1 um of its final
-#: value; it needs at least half of that window, e to change sign LC_CROSSINGS times in it and
-#: the command to swing by more than LC_V_PP peak to peak (a relay across the 0.55 V dead band)
-LC_WINDOW, LC_CROSSINGS, LC_V_PP = 0.5, 4, 0.1
+#: (the limit cycle is orchestrator.metrics.limit_cycle, the rule of `agc-cosim report`)
 TIMING_COLUMNS = ("worker", "wall_s")
 
 
@@ -140,24 +136,11 @@ def run_on(fmus: dict, system, scenario, step_size=None, stop_time=None,
 
 
 def sample_metrics(result, scenario) -> dict:
-    """The metrics of ``agc-cosim run`` plus ``limit_cycle`` and ``meets_targets``."""
+    """The metrics of ``agc-cosim run`` (limit cycle included) plus ``meets_targets``."""
     from orchestrator import metrics
 
     loads = scenario.event_times("plant.F_load")
-    t_load = loads[0] if loads else None
-    out = metrics.from_result(result, t_load=t_load)
-    t = result.time
-    x_d = result["controller.x_d"]
-    e, v = result["plant.x"] - x_d, result["controller.v"]
-    end = t_load if t_load is not None else t[-1] + 0.5 * (t[1] - t[0])
-    window = (t >= end - LC_WINDOW) & (t < end)
-    if np.any(window):
-        window &= np.abs(x_d - x_d[window][-1]) < metrics.TOLERANCE
-    out["limit_cycle"] = False
-    if np.count_nonzero(window) * (t[1] - t[0]) >= 0.5 * LC_WINDOW:
-        signs = np.sign(e[window][e[window] != 0.0])
-        crossings = int(np.count_nonzero(signs[1:] != signs[:-1]))
-        out["limit_cycle"] = bool(crossings >= LC_CROSSINGS and np.ptp(v[window]) > LC_V_PP)
+    out = metrics.from_result(result, t_load=loads[0] if loads else None)
     out["meets_targets"] = bool(out["settle_time_s"] <= SETTLE_BY and not out["limit_cycle"])
     return out
 

@@ -44,15 +44,36 @@ def test_iae():
     assert metrics.iae(T, 1e-3 * np.exp(-T / tau)) == pytest.approx(exact, rel=1e-4)
 
 
-def test_chattering_counts_direction_changes_per_second():
-    f = 5.0  # a smooth 5 Hz sine changes direction 10 times a second
-    assert metrics.chattering(T, np.sin(2 * np.pi * f * T)) == pytest.approx(2 * f, abs=0.5)
-    relay = np.where(np.arange(T.size) % 2, 1.0, -1.0)  # flips every sample
-    assert metrics.chattering(T, relay) == pytest.approx(1000, rel=0.01)
-    assert metrics.chattering(T, np.ones_like(T)) == 0.0
-    ramp = np.where(T < 1.0, np.sin(50 * T), 0.3)  # after t_from only the constant counts
-    assert metrics.chattering(T, ramp, t_from=1.5) == 0.0
-    assert math.isnan(metrics.chattering(T, relay, t_from=math.inf))
+def test_chatter_rms_separates_smooth_from_switching():
+    smooth = 0.3 + 0.5 * np.sin(2 * np.pi * 1.0 * T)        # a 1 Hz command, volts
+    switching = smooth + 0.01 * (-1.0) ** np.arange(T.size)  # plus +-10 mV every sample
+    assert metrics.chatter_rms(T, smooth, 2.0) < 1e-3
+    assert metrics.chatter_rms(T, switching, 2.0) == pytest.approx(0.01, rel=0.05)
+    assert metrics.chatter_rms(T, np.where(T < 1.0, switching, smooth), 0.0, 1.0) \
+        == pytest.approx(0.01, rel=0.05)
+    assert math.isnan(metrics.chatter_rms(T, switching, 1.0, 1.01))  # shorter than the window
+
+
+def test_limit_cycle_on_constructed_signals():
+    t_from = T[-1] - 0.5
+    relay = 0.3 + 0.4 * np.sign(np.sin(2 * np.pi * 25 * T))          # across the dead band
+    hunting = 3e-6 * np.sin(2 * np.pi * 25 * T - 1.0)
+    assert metrics.limit_cycle(T, hunting, relay, t_from)["cycle"]
+    # the same swing in v alone (e inside 1 um) is still a limit cycle
+    assert metrics.limit_cycle(T, 0.1 * hunting, relay, t_from)["cycle"]
+    # a steady offset (backstepping stuck in the dead band) leaves the band once: no cycle
+    assert not metrics.limit_cycle(T, np.full(T.size, 93e-6), np.full(T.size, 0.2), t_from)["cycle"]
+    # a transient that dies out in the first half of the window
+    decaying = 0.3 + 0.4 * np.sin(2 * np.pi * 25 * T) * np.exp(-40 * (T - t_from).clip(0))
+    lc = metrics.limit_cycle(T, np.zeros(T.size), decaying, t_from)
+    assert lc["v_pp"] > metrics.LC_V_PP and not lc["cycle"]
+    # small noise changes sign often but swings by a few mV
+    rng = np.random.default_rng(0)
+    noise = 0.2 + 1e-3 * rng.standard_normal(T.size)
+    assert not metrics.limit_cycle(T, np.zeros(T.size), noise, t_from)["cycle"]
+    # e leaving the band repeatedly with a smooth command
+    assert metrics.limit_cycle(T, 2e-6 * np.sin(2 * np.pi * 5 * T), np.full(T.size, 0.2),
+                              t_from)["e_excursions"] >= 2
 
 
 def test_load_response():
@@ -72,21 +93,22 @@ def test_closed_loop_uses_x_minus_x_d_of_the_same_row():
     assert m["settle_time_s"] == pytest.approx(0.2 * math.log(3), abs=1.001e-3)
     assert m["abs_e_at_2s_m"] == pytest.approx(3e-6 * math.exp(-10), rel=1e-3)
     assert m["peak_abs_v_V"] == pytest.approx(2.0)
-    assert m["chattering_per_s"] == 0.0  # a monotone command never turns
+    assert m["chatter_rms_V"] < 1e-4 and not m["limit_cycle"]  # a smooth command
     assert "load_peak_abs_e_m" not in m
     relay = 0.5 * np.where(np.arange(T.size) % 2, 1.0, -1.0)   # never settles: second half
     limit_cycle = metrics.closed_loop(T, x_d + 1e-4, x_d, np.where(T > 1.5, relay, 0.0))
     assert limit_cycle["settle_time_s"] == math.inf
-    assert limit_cycle["chattering_per_s"] == pytest.approx(1000, rel=0.01)
+    assert limit_cycle["chatter_rms_V"] == pytest.approx(0.5, rel=0.05)
+    assert limit_cycle["limit_cycle"]
     with_load = metrics.closed_loop(T, x, x_d, v, t_load=2.5)
     assert with_load["load_peak_abs_e_m"] == pytest.approx(3e-6 * math.exp(-12.5), rel=1e-3)
 
 
 def test_tables():
     table = {"pid": {"peak_abs_e_m": 3.2e-6, "settle_time_s": math.inf,
-                     "chattering_per_s": math.nan}}
+                     "chatter_rms_V": math.nan}}
     md = metrics.to_markdown(table)
     assert md.splitlines()[0].startswith("| controller | peak abs e [um] | settle [s]")
     assert "| pid | 3.2 | never | n/a |" in md
     assert json.loads(metrics.to_json(table))["pid"] == {
-        "peak_abs_e_m": 3.2e-6, "settle_time_s": "never", "chattering_per_s": None}
+        "peak_abs_e_m": 3.2e-6, "settle_time_s": "never", "chatter_rms_V": None}

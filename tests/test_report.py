@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import cli, report, scenario as scenarios
+from orchestrator import cli, metrics, report_cases as rc, scenario as scenarios
 from orchestrator.build import CONTROLLERS, PLANT
 from orchestrator.results import read_csv
 from orchestrator.sampling import nominal_values
@@ -51,7 +51,7 @@ def tables(md: str) -> dict[str, list[dict]]:
 
 
 def recorded(out, configuration, case, scenario):
-    r = read_csv(out / "csv" / f"{report.slug(configuration, case, scenario)}.csv")
+    r = read_csv(out / "csv" / f"{rc.slug(configuration, case, scenario)}.csv")
     return r.time, r["plant.x"] - r["controller.x_d"], r["controller.v"]
 
 
@@ -80,21 +80,21 @@ def test_nominal_numbers_are_those_of_the_csv(quick):
     for row in rows:
         t, e, v = recorded(out, row["configuration"], "nominal", row["step"])
         t_rest = t[-1] + DT / 2
-        assert row["ours: peak abs e [um]"] == report.fmt_um(np.max(np.abs(e)))
-        assert row["ours: settled from [s]"] == report.fmt_s(settled_from(t, e))
+        assert row["ours: peak abs e [um]"] == rc.fmt_um(np.max(np.abs(e)))
+        assert row["ours: settled from [s]"] == rc.fmt_s(settled_from(t, e))
         at = float(row["t [s]"])
-        assert row["ours: abs e(t) [um]"] == report.fmt_um(abs(np.interp(at, t, e)))
-        assert row["ours: v chatter [mV]"] == report.fmt_mv(
-            report.chatter_rms(t, v, t_rest - report.CHATTER_SPAN))
-        cycle = report.limit_cycle(t, e, v, t[-1] - report.LC_WINDOW)["cycle"]
-        assert row["limit cycle"] == report.yes(cycle)
+        assert row["ours: abs e(t) [um]"] == rc.fmt_um(abs(np.interp(at, t, e)))
+        assert row["ours: v chatter [mV]"] == rc.fmt_mv(
+            metrics.chatter_rms(t, v, t_rest - rc.CHATTER_SPAN))
+        cycle = metrics.limit_cycle(t, e, v, t[-1] - rc.LC_WINDOW)["cycle"]
+        assert row["limit cycle"] == rc.yes(cycle)
         controller = row["configuration"].split(" / ")[0]
         i = int(row["step"] == "step-down")
-        assert row["paper: peak abs e [um]"] == report.fmt_um(report.PAPER[controller]["peak"][i])
-        met = (np.max(np.abs(e)) <= report.PEAK_MAX and settled_from(t, e)
-               <= report.SETTLE_BY[row["step"]] and not cycle and
-               report.chatter_rms(t, v, t_rest - report.CHATTER_SPAN) < report.CHATTER_MAX)
-        assert row["nominal target met"] == report.yes(met)
+        assert row["paper: peak abs e [um]"] == rc.fmt_um(rc.PAPER[controller]["peak"][i])
+        met = (np.max(np.abs(e)) <= rc.PEAK_MAX and settled_from(t, e)
+               <= rc.SETTLE_BY[row["step"]] and not cycle and
+               metrics.chatter_rms(t, v, t_rest - rc.CHATTER_SPAN) < rc.CHATTER_MAX)
+        assert row["nominal target met"] == rc.yes(met)
     summary = {row["target (adaptive controller, default gains)"]: row["measured"]
                for row in tables(md)["Targets of issue 7"]}
     adaptive = [row for row in rows if row["configuration"] == "adaptive / default"]
@@ -110,10 +110,10 @@ def test_model_error_and_load_numbers_are_those_of_the_csv(quick, fmu_dir):
     cases = found["adaptive / default"]
     for row in cases:
         t, e, v = recorded(out, "adaptive / default", row["case"], row["step"])
-        assert row["peak abs e [um]"] == report.fmt_um(np.max(np.abs(e)))
-        assert row["settled from [s]"] == report.fmt_s(settled_from(t, e))
-        cycle = report.limit_cycle(t, e, v, t[-1] - report.LC_WINDOW)["cycle"]
-        assert row["target met"] == report.yes(settled_from(t, e) <= 2.5 and not cycle)
+        assert row["peak abs e [um]"] == rc.fmt_um(np.max(np.abs(e)))
+        assert row["settled from [s]"] == rc.fmt_s(settled_from(t, e))
+        cycle = metrics.limit_cycle(t, e, v, t[-1] - rc.LC_WINDOW)["cycle"]
+        assert row["target met"] == rc.yes(settled_from(t, e) <= 2.5 and not cycle)
     (summary,) = found["Model error"]
     assert summary["runs"] == str(len(cases))
     assert summary["target met"] == str(sum(row["target met"] == "yes" for row in cases))
@@ -121,15 +121,15 @@ def test_model_error_and_load_numbers_are_those_of_the_csv(quick, fmu_dir):
     for row in found["Rolling load (load-step: 0.5 mm step, 200 kN at 2.5 s)"]:
         t, e, v = recorded(out, row["configuration"], "nominal", "load-step")
         after = t >= t_load
-        assert row["peak abs e before the load [um]"] == report.fmt_um(np.max(np.abs(e[~after])))
+        assert row["peak abs e before the load [um]"] == rc.fmt_um(np.max(np.abs(e[~after])))
         peak = np.max(np.abs(e[after]))
-        assert row["load: peak abs e [um]"] == report.fmt_um(peak)
+        assert row["load: peak abs e [um]"] == rc.fmt_um(peak)
         recovery = settled_from(t[after], e[after]) - t_load
-        assert row["load: back within 1 um after [s]"] == report.fmt_s(recovery)
-        assert row["load target met"] == report.yes(peak < 50e-6 and recovery <= 0.5)
+        assert row["load: back within 1 um after [s]"] == rc.fmt_s(recovery)
+        assert row["load target met"] == rc.yes(peak < 50e-6 and recovery <= 0.5)
         # the account's physical floor, from the plant's own start values
         k_oil = 4 * nominal["plant.beta_e"] * nominal["plant.A_c"] ** 2 / nominal["plant.V_t"]
-        assert f"is {report.fmt_um(2e5 / k_oil)} um of static compression" in md
+        assert f"is {rc.fmt_um(2e5 / k_oil)} um of static compression" in md
         assert f"peaks at {row['load: peak abs e [um]']} um" in md
 
 
@@ -150,45 +150,13 @@ def test_figures_exist_and_are_png(quick):
 T = np.arange(0.0, 3.0 + DT / 2, DT)
 
 
-def test_chatter_rms_separates_smooth_from_switching():
-    smooth = 0.3 + 0.5 * np.sin(2 * np.pi * 1.0 * T)        # a 1 Hz command, volts
-    switching = smooth + 0.01 * (-1.0) ** np.arange(T.size)  # plus +-10 mV every sample
-    assert report.chatter_rms(T, smooth, 2.0) < 1e-3
-    assert report.chatter_rms(T, switching, 2.0) == pytest.approx(0.01, rel=0.05)
-    assert report.chatter_rms(T, np.where(T < 1.0, switching, smooth), 0.0, 1.0) \
-        == pytest.approx(0.01, rel=0.05)
-    assert math.isnan(report.chatter_rms(T, switching, 1.0, 1.01))  # shorter than the window
-
-
-def test_limit_cycle_on_constructed_signals():
-    t_from = T[-1] - 0.5
-    relay = 0.3 + 0.4 * np.sign(np.sin(2 * np.pi * 25 * T))          # across the dead band
-    hunting = 3e-6 * np.sin(2 * np.pi * 25 * T - 1.0)
-    assert report.limit_cycle(T, hunting, relay, t_from)["cycle"]
-    # the same swing in v alone (e inside 1 um) is still a limit cycle
-    assert report.limit_cycle(T, 0.1 * hunting, relay, t_from)["cycle"]
-    # a steady offset (backstepping stuck in the dead band) leaves the band once: no cycle
-    assert not report.limit_cycle(T, np.full(T.size, 93e-6), np.full(T.size, 0.2), t_from)["cycle"]
-    # a transient that dies out in the first half of the window
-    decaying = 0.3 + 0.4 * np.sin(2 * np.pi * 25 * T) * np.exp(-40 * (T - t_from).clip(0))
-    lc = report.limit_cycle(T, np.zeros(T.size), decaying, t_from)
-    assert lc["v_pp"] > report.LC_V_PP and not lc["cycle"]
-    # small noise changes sign often but swings by a few mV
-    rng = np.random.default_rng(0)
-    noise = 0.2 + 1e-3 * rng.standard_normal(T.size)
-    assert not report.limit_cycle(T, np.zeros(T.size), noise, t_from)["cycle"]
-    # e leaving the band repeatedly with a smooth command
-    assert report.limit_cycle(T, 2e-6 * np.sin(2 * np.pi * 5 * T), np.full(T.size, 0.2),
-                              t_from)["e_excursions"] >= 2
-
-
 def test_model_error_cases_are_the_extremes():
-    cases = report.model_errors(quick=False)
+    cases = rc.model_errors(quick=False)
     assert len(cases) == 8 + 16 and len(set(cases)) == len(cases)
     for factors in cases:
         for group, factor in factors:
-            assert factor in report.GROUPS[group][1]
-    nominal = {f"plant.{n}": 2.0 for names, _ in report.GROUPS.values() for n in names}
-    plant = report.Case("step-up", cases[-1]).plant(nominal)
+            assert factor in rc.GROUPS[group][1]
+    nominal = {f"plant.{n}": 2.0 for names, _ in rc.GROUPS.values() for n in names}
+    plant = rc.Case("step-up", cases[-1]).plant(nominal)
     for group, factor in cases[-1]:
-        assert all(plant[name] == 2.0 * factor for name in report.GROUPS[group][0])
+        assert all(plant[name] == 2.0 * factor for name in rc.GROUPS[group][0])

@@ -63,7 +63,10 @@ def test_sweep_rows_equal_the_runs_one_by_one(client, fmus, tmp_path):
         values = {name: float(row[name]) for name in parameters}
         reference = one_by_one(fmus, values)
         for name, value in reference.items():  # bit-identical: reset instances == fresh ones
-            assert same(float(row[name]), value), name
+            if isinstance(value, bool):
+                assert row[name] == str(value), name
+            else:
+                assert same(float(row[name]), value), name
     # the worst sample's command line is one the CLI parses, with the sample's exact values
     worst = summary["worst"][0]
     args = cli.make_parser().parse_args(shlex.split(worst["command"])[1:])
