@@ -54,6 +54,21 @@ def build_fmu(name: str, out: Path | str = "dist") -> Path:
     return Path(path)
 
 
+def sources(name: str) -> list[Path]:
+    """The files the FMU ``name`` is built from: its script and its bundled packages' modules."""
+    script, packages = FMUS[name]
+    return [ROOT / script] + [f for p in packages for f in sorted((ROOT / p).glob("*.py"))]
+
+
+def is_stale(name: str, out: Path | str) -> bool:
+    """True when ``out/name.fmu`` is missing or older than any of its :func:`sources`."""
+    fmu = Path(out) / f"{name}.fmu"
+    if not fmu.is_file():
+        return True
+    built = fmu.stat().st_mtime
+    return any(source.stat().st_mtime > built for source in sources(name))
+
+
 def build_all(out: Path | str = "dist", names=None) -> list[Path]:
     """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out``."""
     return [build_fmu(name, out) for name in (names or FMUS)]

@@ -96,7 +96,8 @@ def gain_set(controller: str, name: str | None) -> dict:
 
 
 def ensure_fmus(fmu_dir, controllers) -> Path:
-    """The FMU folder; the default ``dist/`` is built when an FMU is missing (said on stderr)."""
+    """The FMU folder; in the default ``dist/`` an FMU missing or older than its sources is
+    (re)built, said on stderr; a folder given with ``--fmus`` is only checked."""
     needed = [builder.PLANT] + [builder.CONTROLLERS[c] for c in controllers]
     if fmu_dir is not None:
         folder = Path(fmu_dir)
@@ -106,12 +107,16 @@ def ensure_fmus(fmu_dir, controllers) -> Path:
         if missing:
             raise CosimError(f"--fmus {folder}: {', '.join(missing)} not found (build them "
                              f"with: agc-cosim build --out {folder})")
+        stale = [f"{n}.fmu" for n in needed if builder.is_stale(n, folder)]
+        if stale:  # the user's own folder: said, not rebuilt
+            print(f"agc-cosim: warning: {', '.join(stale)} in {folder} older than the sources "
+                  f"(rebuild with: agc-cosim build --out {folder})", file=sys.stderr)
         return folder
     folder = DEFAULT_FMUS
-    missing = [n for n in needed if not (folder / f"{n}.fmu").is_file()]
+    missing = [n for n in needed if builder.is_stale(n, folder)]
     if missing:
-        print(f"agc-cosim: {folder}/ lacks {', '.join(missing)}; building them there ...",
-              file=sys.stderr)
+        print(f"agc-cosim: {folder}/ lacks {', '.join(missing)} or has them older than the "
+              "sources; building them there ...", file=sys.stderr)
         start = time.perf_counter()
         try:
             builder.build_all(folder, names=missing)

@@ -37,3 +37,18 @@ def test_bundled_packages_are_identical_to_the_sources(fmu_dir, name):
                 assert member in names and archive.read(member) == source.read_bytes()
         assert not [n for n in names if "__pycache__" in n]
         assert f"binaries/linux64/{name}.so" in names
+
+
+def test_an_fmu_older_than_its_sources_is_stale(fmu_dir, tmp_path):
+    import os
+    import shutil
+
+    plant = tmp_path / "AgcPlant.fmu"
+    assert build.is_stale("AgcPlant", tmp_path)                 # missing
+    shutil.copy(require_fmu(fmu_dir, "AgcPlant"), plant)
+    newest = max(s.stat().st_mtime for s in build.sources("AgcPlant"))
+    os.utime(plant, (newest + 10, newest + 10))
+    assert not build.is_stale("AgcPlant", tmp_path)
+    os.utime(plant, (newest - 10, newest - 10))
+    assert build.is_stale("AgcPlant", tmp_path)
+    assert build.ROOT / "fmu_plant" / "physics.py" in build.sources("AgcPlant")

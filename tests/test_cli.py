@@ -190,3 +190,19 @@ def test_export_ssp_is_for_a_jacobi_master_by_default(capsys, fmu_dir, tmp_path)
             ssv = z.read("resources/controller.ssv").decode()
         value = re.search(r'name="sample_delay">\s*<ssv:Real value="([^"]+)"', ssv)
         assert float(value.group(1) if value else 0.0) == expected
+
+
+def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu_dir, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "dist").mkdir()
+    for name in (PLANT, "PidController"):
+        shutil.copy(require_fmu(fmu_dir, name), tmp_path / "dist")
+        os.utime(tmp_path / "dist" / f"{name}.fmu", (1.0, 1.0))     # built in 1970
+    assert cli.ensure_fmus(None, ["pid"]) == Path("dist")
+    assert "older than the sources; building" in capsys.readouterr().err
+    assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime > 1.0
+    os.utime(tmp_path / "dist" / f"{PLANT}.fmu", (1.0, 1.0))
+    assert cli.ensure_fmus(tmp_path / "dist", ["pid"]) == tmp_path / "dist"
+    assert f"warning: {PLANT}.fmu in" in capsys.readouterr().err
+    assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime == 1.0
