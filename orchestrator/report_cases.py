@@ -85,7 +85,7 @@ class Case:
 
 def slug(*labels) -> str:
     """A file name from row labels (the CSV of a run is ``slug(config, case, scenario)``)."""
-    return re.sub(r"[^A-Za-z0-9.]+", "-", "--".join(labels)).strip("-")
+    return "--".join(re.sub(r"[^A-Za-z0-9.]+", "-", label).strip("-") for label in labels)
 
 
 def model_errors(quick: bool) -> list[tuple]:
@@ -152,6 +152,8 @@ def execute(config: Config, case: Case, fmu_dir: Path, nominal: dict, csv_dir=No
                               record=RECORD + EXTRA.get(config.controller, ()))
     except CosimError as error:
         return {"error": str(error).splitlines()[0]}
+    except Exception as error:  # noqa: BLE001 - one broken run must not end the whole report
+        return {"error": f"{type(error).__name__}: {error}".splitlines()[0]}
     if csv_dir is not None:
         result.write_csv(Path(csv_dir) / f"{slug(config.label, case.label, case.scenario)}.csv")
     loads = scenario.event_times("plant.F_load")
@@ -193,25 +195,34 @@ def run_all(runs, fmu_dir: Path, csv_dir=None, jobs: int = 1) -> dict:
 
 
 # ---- formatting ---------------------------------------------------------------------------
-def fmt_um(value: float) -> str:
+def _three_digits(x: float) -> str:
+    """3 significant digits; whole numbers from 1000 on (also what ``.3g`` rounds up to 1000)."""
+    text = f"{x:.3g}"
+    return f"{x:.0f}" if abs(x) >= 999.5 or ("e+" in text) else text
+
+
+def fmt_um(value: float | None) -> str:
     """Metres as micrometres: 3 significant digits, whole numbers from 1000 um."""
     if value is None or math.isnan(value):
         return "n/a"
     if math.isinf(value):
         return "never"
-    um = value * 1e6
-    return f"{um:.0f}" if abs(um) >= 1000 else f"{um:.3g}"
+    return _three_digits(value * 1e6)
 
 
-def fmt_s(value: float) -> str:
-    return "never" if math.isinf(value) else "n/a" if math.isnan(value) else f"{value:.3f}"
-
-
-def fmt_mv(value: float) -> str:
-    """Volts as millivolts, 3 significant digits, whole numbers from 1000 mV."""
-    if math.isnan(value):
+def fmt_s(value: float | None) -> str:
+    if value is None or math.isnan(value):
         return "n/a"
-    return f"{value * 1e3:.0f}" if abs(value) >= 1.0 else f"{value * 1e3:.3g}"
+    return "never" if math.isinf(value) else f"{value:.3f}"
+
+
+def fmt_mv(value: float | None) -> str:
+    """Volts as millivolts, 3 significant digits, whole numbers from 1000 mV."""
+    if value is None or math.isnan(value):
+        return "n/a"
+    if math.isinf(value):
+        return "never"
+    return _three_digits(value * 1e3)
 
 
 def yes(flag: bool) -> str:

@@ -144,19 +144,3 @@ def test_figures_exist_and_are_png(quick):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", link
         height, width = matplotlib.image.imread(path).shape[:2]
         assert height > 200 and width > 200
-
-
-# ---- pure measures on constructed signals ---------------------------------------------------
-T = np.arange(0.0, 3.0 + DT / 2, DT)
-
-
-def test_model_error_cases_are_the_extremes():
-    cases = rc.model_errors(quick=False)
-    assert len(cases) == 8 + 16 and len(set(cases)) == len(cases)
-    for factors in cases:
-        for group, factor in factors:
-            assert factor in rc.GROUPS[group][1]
-    nominal = {f"plant.{n}": 2.0 for names, _ in rc.GROUPS.values() for n in names}
-    plant = rc.Case("step-up", cases[-1]).plant(nominal)
-    for group, factor in cases[-1]:
-        assert all(plant[name] == 2.0 * factor for name in rc.GROUPS[group][0])

@@ -1,0 +1,340 @@
+"""The cases of the control-performance report (orchestrator/report_cases.py), without FMUs:
+configurations and their labels, the plan, the targets of issue 7, the measures on constructed
+signals and the number formats. The report itself (through the FMUs) is tests/test_report.py.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from orchestrator import report_cases as rc
+from orchestrator.build import CONTROLLERS
+from orchestrator.cli import gain_set
+from orchestrator.fmi import CosimError
+
+DT = 1e-3
+TOL = 1e-6  # |e| < 1 um: settled
+
+
+def test_model_error_cases_are_the_extremes():
+    cases = rc.model_errors(quick=False)
+    assert len(cases) == 8 + 16 and len(set(cases)) == len(cases)
+    for factors in cases:
+        for group, factor in factors:
+            assert factor in rc.GROUPS[group][1]
+    nominal = {f"plant.{n}": 2.0 for names, _ in rc.GROUPS.values() for n in names}
+    plant = rc.Case("step-up", cases[-1]).plant(nominal)
+    for group, factor in cases[-1]:
+        assert all(plant[name] == 2.0 * factor for name in rc.GROUPS[group][0])
+
+
+def test_model_errors_singles_then_corners_and_the_quick_subset():
+    cases = rc.model_errors(quick=False)
+    singles, corners = cases[:8], cases[8:]
+    assert all(len(f) == 1 for f in singles) and all(len(f) == 4 for f in corners)
+    assert {f[0] for f in singles} == {(g, x) for g, (_, ext) in rc.GROUPS.items() for x in ext}
+    for corner in corners:
+        assert [g for g, _ in corner] == list(rc.GROUPS)
+    quick = rc.model_errors(quick=True)
+    assert len(quick) == 2 and set(quick) <= set(cases)
+    assert len(quick[0]) == 1 and len(quick[1]) == 4
+
+
+# ---- configurations and cases -----------------------------------------------------------------
+def test_config_delay_only_for_the_adaptive_controller_in_jacobi():
+    assert rc.Config("adaptive", "default").delay is None
+    assert rc.Config("adaptive", "default", "jacobi").delay == 1.0       # as cli.loop_system
+    assert rc.Config("adaptive", "default", "jacobi", 0.0).delay == 0.0  # given: kept, even 0
+    assert rc.Config("adaptive", "paper", "jacobi", 2.0).delay == 2.0
+    # Gauss-Seidel has no delay to compensate: a given value is not used
+    assert rc.Config("adaptive", "default", "gauss-seidel", 1.0).delay is None
+    for controller in ("backstepping", "pid"):
+        assert rc.Config(controller, "default").delay is None
+        assert rc.Config(controller, "default", "jacobi").delay is None
+        assert rc.Config(controller, "default", "jacobi", 1.0).delay is None
+
+
+def test_config_labels():
+    assert rc.Config("adaptive", "default").label == "adaptive / default"
+    assert rc.Config("adaptive", "default", "jacobi").label == \
+        "adaptive / default / jacobi, sample_delay 1"
+    assert rc.Config("adaptive", "default", "jacobi", 0.0).label == \
+        "adaptive / default / jacobi, sample_delay 0"
+    assert rc.Config("adaptive", "default", "jacobi", 0.5).label.endswith("sample_delay 0.5")
+    assert rc.Config("pid", "default", "jacobi").label == "pid / default / jacobi"
+    # a named gain set equal to the default one says so; the default itself never does
+    marked = 0
+    for controller in CONTROLLERS:
+        for gains in ("default", "paper"):
+            same = gains != "default" and gain_set(controller, gains) == gain_set(controller,
+                                                                                   "default")
+            label = rc.Config(controller, gains).label
+            assert label == f"{controller} / {gains}" + (" (= default)" if same else "")
+            marked += same
+    assert marked >= 1  # (pid's paper gains are its default ones)
+
+
+def test_case_labels():
+    assert rc.Case("step-up").label == "nominal"
+    assert rc.Case("load-step").label == "nominal"
+    assert rc.Case("step-down", (("friction", 1.3),)).label == "friction x1.3"
+    assert rc.Case("step-up", (("friction", 0.7), ("slopes", 1.2))).label == \
+        "friction x0.7, slopes x1.2"
+
+
+def test_case_plant_scales_only_its_groups():
+    nominal = {f"plant.{n}": float(i + 1) for i, n in
+               enumerate(n for names, _ in rc.GROUPS.values() for n in names)}
+    assert rc.Case("step-up").plant(nominal) == {}
+    plant = rc.Case("step-up", (("slopes", 0.8), ("beta_e", 1.2))).plant(nominal)
+    assert plant == {"m_r": nominal["plant.m_r"] * 0.8, "m_l": nominal["plant.m_l"] * 0.8,
+                     "beta_e": nominal["plant.beta_e"] * 1.2}
+
+
+def test_slug_is_a_safe_unique_file_name():
+    assert rc.slug("adaptive / default", "nominal", "step-up") == \
+        "adaptive-default--nominal--step-up"
+    assert rc.slug("pid / paper (= default)", "friction x1.3, slopes x0.8", "step-down") == \
+        "pid-paper-default--friction-x1.3-slopes-x0.8--step-down"
+    assert rc.slug("a b", "c") != rc.slug("a", "b c")   # the separator keeps labels apart
+    runs = rc.plan(quick=False, has_delay=True)
+    slugs = {rc.slug(c.label, k.label, k.scenario) for c, k in runs}
+    assert len(slugs) == len(set(runs))  # one CSV per run
+    for s in slugs:
+        assert re.fullmatch(r"[A-Za-z0-9.-]+", s), s
+        assert not s.startswith(("-", ".")) and not s.endswith("-"), s
+    assert rc.slug(" /a//b: ", "c?*") == "a-b-c"
+
+
+# ---- the plan ---------------------------------------------------------------------------------
+def test_quick_plan_has_the_nominal_run_of_every_controller():
+    runs = rc.plan(quick=True, has_delay=True)
+    for controller in CONTROLLERS:
+        assert (rc.Config(controller, "default"), rc.Case("step-up")) in runs, controller
+    assert (rc.Config("adaptive", "default"), rc.Case("step-down")) in runs
+    assert (rc.Config("adaptive", "default"), rc.Case("load-step")) in runs
+    assert (rc.Config("adaptive", "default", "jacobi"), rc.Case("step-up")) in runs
+    errors = [k for _, k in runs if k.factors]
+    assert errors and all(f in rc.model_errors(quick=True) for f in (k.factors for k in errors))
+    assert len(set(runs)) == len(runs)
+    without = rc.plan(quick=True, has_delay=False)
+    assert without == [r for r in runs if r[0].coupling != "jacobi"]
+
+
+def test_full_plan_runs_every_case_for_every_configuration():
+    runs = rc.plan(quick=False, has_delay=True)
+    errors = rc.model_errors(quick=False)
+    configs = [rc.Config("adaptive", g) for g in ("default", "paper_structure", "paper")] + [
+        rc.Config(c, g) for c in ("backstepping", "pid") for g in ("default", "paper")]
+    cases = ([rc.Case("step-up"), rc.Case("step-down"), rc.Case("load-step")]
+             + [rc.Case(s, f) for f in errors for s in ("step-up", "step-down")])
+    for config in configs:
+        assert all((config, case) in runs for case in cases), config.label
+    jacobi = [c for c, _ in runs if c.coupling == "jacobi"]
+    assert {c.controller for c in jacobi} == set(CONTROLLERS)
+    assert len(runs) == len(set(runs)) == (len(configs) * len(cases) + len(cases)
+                                           + 2 * 3 + 1)
+    assert (rc.Config("adaptive", "default", "jacobi", 0.0), rc.Case("step-up")) in runs
+    assert not any(c.coupling == "jacobi" for c, _ in rc.plan(quick=False, has_delay=False))
+
+
+# ---- the targets ------------------------------------------------------------------------------
+def nominal_metrics(**changes):
+    m = {"peak_abs_e_m": 10e-6, "settle_time_s": 1.5, "chatter_rms_V": 1e-3,
+         "limit_cycle": False}
+    return {**m, **changes}
+
+
+def above(x):
+    return float(np.nextafter(x, math.inf))
+
+
+def below(x):
+    return float(np.nextafter(x, -math.inf))
+
+
+@pytest.mark.parametrize("scenario, settle_by", [("step-up", 2.0), ("step-down", 2.2)])
+def test_nominal_target_bounds(scenario, settle_by):
+    assert rc.passes("nominal", scenario, nominal_metrics())
+    assert rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=20e-6))      # <= 20 um
+    assert not rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=above(20e-6)))
+    assert rc.passes("nominal", scenario, nominal_metrics(settle_time_s=settle_by))
+    assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=above(settle_by)))
+    assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=math.inf))
+    assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=math.nan))
+    assert rc.passes("nominal", scenario, nominal_metrics(chatter_rms_V=below(5e-3)))  # < 5 mV
+    assert not rc.passes("nominal", scenario, nominal_metrics(chatter_rms_V=5e-3))
+    assert not rc.passes("nominal", scenario, nominal_metrics(limit_cycle=True))
+
+
+def test_step_down_is_allowed_longer_than_step_up():
+    m = nominal_metrics(settle_time_s=2.1)
+    assert rc.passes("nominal", "step-down", m) and not rc.passes("nominal", "step-up", m)
+
+
+def test_model_error_target_bounds():
+    m = dict(nominal_metrics(), peak_abs_e_m=1e-3, chatter_rms_V=1.0)  # neither is a target
+    assert rc.passes("model error", "step-up", dict(m, settle_time_s=2.5))
+    assert rc.passes("model error", "step-down", dict(m, settle_time_s=2.5))
+    assert not rc.passes("model error", "step-up", dict(m, settle_time_s=above(2.5)))
+    assert not rc.passes("model error", "step-up", dict(m, settle_time_s=math.inf))
+    assert not rc.passes("model error", "step-up", dict(m, settle_time_s=1.0, limit_cycle=True))
+
+
+def test_load_target_bounds():
+    m = {"load_peak_abs_e_m": 30e-6, "load_recovery_s": 0.2, "limit_cycle": False,
+         "peak_abs_e_m": 1e-3, "settle_time_s": math.inf}  # the step is not the load target
+    assert rc.passes("load", "load-step", m)
+    assert rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=below(50e-6)))  # < 50 um
+    assert not rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=50e-6))
+    assert rc.passes("load", "load-step", dict(m, load_recovery_s=0.5))             # <= 0.5 s
+    assert not rc.passes("load", "load-step", dict(m, load_recovery_s=above(0.5)))
+    assert not rc.passes("load", "load-step", dict(m, load_recovery_s=math.inf))
+    assert not rc.passes("load", "load-step", dict(m, limit_cycle=True))
+
+
+# ---- the measures on constructed signals ------------------------------------------------------
+X_D = 5e-4
+
+
+@pytest.mark.parametrize("dt", [1e-3, 3e-3])  # 3 ms: 2.2 s is between samples (interpolated)
+def test_run_metrics_of_an_exponential_error(dt):
+    a, tau = 0.4e-3, 0.3
+    t = np.arange(0.0, 3.0 + dt / 2, dt)
+    e = a * np.exp(-t / tau)
+    m = rc.run_metrics(t, X_D + e, np.full_like(t, X_D), np.full_like(t, 0.3))
+    assert m["peak_abs_e_m"] == pytest.approx(a, rel=1e-9)  # at t = 0
+    crossing = tau * math.log(a / TOL)  # |e| = 1 um
+    assert crossing <= m["settle_time_s"] < crossing + dt + 1e-12
+    assert m["settle_time_s"] in t
+    # linear interpolation of an exponential: relative error below (dt / tau)^2 / 8
+    rel = (dt / tau) ** 2 / 8 + 1e-9
+    for when, key in ((2.2, "abs_e_at_2.2s_m"), (2.5, "abs_e_at_2.5s_m"), (2.0, "abs_e_at_2s_m"),
+                      (3.0, "abs_e_at_3s_m")):
+        assert m[key] == pytest.approx(a * math.exp(-when / tau), rel=rel), key
+    assert m["chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)  # a constant command
+    assert m["limit_cycle"] is False
+    assert m["iae_m_s"] == pytest.approx(a * tau * (1 - math.exp(-3.0 / tau)), rel=1e-4)
+    assert "load_peak_abs_e_m" not in m and "load_chatter_rms_V" not in m
+    assert rc.passes("nominal", "step-up", m) == (m["settle_time_s"] <= 2.0 and a <= 20e-6)
+    assert rc.passes("model error", "step-up", m)
+
+
+def test_run_metrics_with_a_load_step():
+    a, tau, b, tau_load, t_load = 0.5e-3, 0.2, 30e-6, 0.05, 2.5
+    t = np.arange(0.0, 4.0 + DT / 2, DT)
+    e = a * np.exp(-t / tau) + np.where(t >= t_load, b * np.exp(-(t - t_load) / tau_load), 0.0)
+    v = np.where(t >= t_load, 1.0, 0.3)
+    m = rc.run_metrics(t, X_D + e, np.full_like(t, X_D), v, t_load)
+    assert m["peak_abs_e_m"] == pytest.approx(a, rel=1e-9)
+    crossing = tau * math.log(a / TOL)
+    assert crossing <= m["settle_time_s"] < crossing + DT + 1e-12  # before the load step
+    rest = a * math.exp(-t_load / tau)  # what is left of the step at the load (2 nm)
+    assert m["load_peak_abs_e_m"] == pytest.approx(b + rest, rel=1e-9)
+    fastest = tau_load * math.log(b / TOL)
+    slowest = tau_load * math.log((b + rest) / (TOL - rest))
+    assert fastest <= m["load_recovery_s"] < slowest + DT + 1e-9
+    assert m["abs_e_at_2.2s_m"] == pytest.approx(a * math.exp(-2.2 / tau), rel=1e-5)
+    at = 2.5 - t_load
+    assert m["abs_e_at_2.5s_m"] == pytest.approx(b * math.exp(-at / tau_load) + rest, rel=1e-5)
+    # command constant before the load (chatter) and after the recovery (load chatter)
+    assert m["chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
+    assert m["load_chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
+    assert rc.passes("load", "load-step", m)
+    assert not rc.passes("load", "load-step", rc.run_metrics(
+        t, X_D + 2 * e, np.full_like(t, X_D), v, t_load))  # 60 um: beyond 50 um
+
+
+def test_load_chatter_is_measured_after_the_recovery_window():
+    t = np.arange(0.0, 4.0 + DT / 2, DT)
+    e = 2e-6 * np.exp(-t / 0.05)
+    square = 0.01 * np.where(np.arange(t.size) % 2 == 0, 1.0, -1.0)  # +-10 mV every sample
+    late = np.where(t >= 2.5 + 0.5, square, 0.0)    # only after the 0.5 s recovery window
+    m = rc.run_metrics(t, X_D + e, np.full_like(t, X_D), late, 2.5)
+    assert m["chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
+    # about its 21-sample moving average (+-0.48 mV) an alternating +-10 mV swings by ~10 mV
+    assert m["load_chatter_rms_V"] == pytest.approx(0.01, rel=0.06)
+    early = np.where((t >= 2.5) & (t < 3.0 - 0.05), square, 0.0)  # ends before the window
+    m = rc.run_metrics(t, X_D + e, np.full_like(t, X_D), early, 2.5)
+    assert m["load_chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
+
+
+# ---- running, without FMUs --------------------------------------------------------------------
+def test_execute_passes_the_case_and_the_delay_and_reports_a_refusal(monkeypatch, tmp_path):
+    from orchestrator import cli
+
+    seen = {}
+
+    def refuse(fmu_dir, controller, sets, gains, coupling):
+        seen.update(controller=controller, sets=sets, gains=gains, coupling=coupling)
+        raise CosimError("plant refused F_c\n[Error] details on the next line")
+
+    monkeypatch.setattr(cli, "loop_system", refuse)
+    nominal = {f"plant.{n}": 10.0 for names, _ in rc.GROUPS.values() for n in names}
+    case = rc.Case("step-up", (("break points", 1.3),))
+    out = rc.execute(rc.Config("adaptive", "paper", "jacobi"), case, tmp_path, nominal)
+    assert out == {"error": "plant refused F_c"}
+    assert seen == {"controller": "adaptive", "gains": "paper", "coupling": "jacobi",
+                    "sets": {"plant": {"b_r": 13.0, "b_l": 13.0},
+                             "controller": {"sample_delay": 1.0}}}
+    rc.execute(rc.Config("pid", "default", "jacobi"), rc.Case("step-down"), tmp_path, nominal)
+    assert seen["sets"] == {"plant": {}, "controller": {}}
+
+
+def test_run_all_runs_equal_start_values_once(monkeypatch, tmp_path, capsys):
+    from orchestrator import sampling
+
+    calls = []
+
+    def fake(config, case, fmu_dir, nominal, csv_dir=None):
+        calls.append((config, case))
+        return {"metrics": {"peak_abs_e_m": 1e-5 * len(calls), "settle_time_s": 1.0}}
+
+    monkeypatch.setattr(sampling, "nominal_values", lambda *paths: {})
+    monkeypatch.setattr(rc, "execute", fake)
+    up = rc.Case("step-up")
+    runs = [(rc.Config("pid", "default"), up), (rc.Config("pid", "paper"), up),
+            (rc.Config("adaptive", "default"), up),
+            (rc.Config("adaptive", "default", "jacobi"), up),
+            (rc.Config("adaptive", "default", "jacobi", 1.0), up),   # the same delay, given
+            (rc.Config("adaptive", "default", "jacobi", 0.0), up)]
+    pid_same = gain_set("pid", "paper") == gain_set("pid", "default")
+    out = rc.run_all(runs, tmp_path)
+    assert len(calls) == 4 + (not pid_same)
+    assert set(out) == set(runs)
+    assert out[runs[3]] is out[runs[4]] and out[runs[3]] is not out[runs[5]]
+    assert (out[runs[0]] is out[runs[1]]) == pid_same
+    assert capsys.readouterr().err.count("peak 10 um") == 1  # progress: one line per run
+
+
+# ---- formatting -------------------------------------------------------------------------------
+def test_fmt_um():
+    assert rc.fmt_um(math.nan) == "n/a" and rc.fmt_um(None) == "n/a"
+    assert rc.fmt_um(math.inf) == "never"
+    assert rc.fmt_um(12.345e-6) == "12.3"    # 3 significant digits
+    assert rc.fmt_um(20e-6) == "20"
+    assert rc.fmt_um(0.5e-6) == "0.5"
+    assert rc.fmt_um(123.4e-6) == "123"
+    assert rc.fmt_um(1234.4e-6) == "1234"    # whole numbers from 1000 um
+    assert rc.fmt_um(-3e-3) == "-3000"
+
+
+def test_fmt_s():
+    assert rc.fmt_s(math.inf) == "never" and rc.fmt_s(math.nan) == "n/a"
+    assert rc.fmt_s(2.0) == "2.000" and rc.fmt_s(1.23456) == "1.235" and rc.fmt_s(0.0) == "0.000"
+
+
+def test_fmt_mv_and_yes():
+    assert rc.fmt_mv(math.nan) == "n/a"
+    assert rc.fmt_mv(0.0042) == "4.2" and rc.fmt_mv(0.012345) == "12.3"
+    assert rc.fmt_mv(1.5) == "1500" and rc.fmt_mv(-2.25) == "-2250"
+    assert rc.fmt_mv(math.inf) in ("inf", "never", "n/a")  # not a number, whatever the word
+    assert (rc.yes(True), rc.yes(False), rc.yes(np.bool_(True))) == ("yes", "no", "yes")
+
+
+def test_fmt_near_a_thousand_is_a_whole_number():
+    assert rc.fmt_um(999.7e-6) == "1000"
+    assert rc.fmt_mv(0.9997) == "1000"
