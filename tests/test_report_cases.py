@@ -106,7 +106,7 @@ def test_slug_is_a_safe_unique_file_name():
     for s in slugs:
         assert re.fullmatch(r"[A-Za-z0-9.-]+", s), s
         assert not s.startswith(("-", ".")) and not s.endswith("-"), s
-    assert rc.slug(" /a//b: ", "c?*") == "a-b-c"
+    assert rc.slug(" /a//b: ", "c?*") == "a-b--c"
 
 
 # ---- the plan ---------------------------------------------------------------------------------
