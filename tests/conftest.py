@@ -55,3 +55,21 @@ def p_controller_fmu(tmp_path_factory) -> Path:
     with contextlib.redirect_stdout(io.StringIO()):
         path = FmuBuilder.build_FMU(ROOT / "tests" / "fixtures" / "p_controller_fmu.py", dest=out)
     return Path(path)
+
+
+@pytest.fixture
+def opened():
+    """``open_(path, start_values=None, name=...)``: a started :class:`fmu_harness.Harness`,
+    closed at the end of the test."""
+    from fmu_harness import Harness
+
+    harnesses = []
+
+    def open_(path, start_values=None, name="instance"):
+        h = Harness(path, name)
+        harnesses.append(h)
+        return h.start(start_values)
+
+    yield open_
+    for h in harnesses:
+        h.close()

@@ -73,3 +73,14 @@ class Harness:
         self.fmu.freeInstance()
         if self._own_unzipdir:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+def started_in_process(cls, **params):
+    """A slave class instantiated in this process (no binary), parameters set, initialised."""
+    slave = cls(instance_name="test")
+    slave.setup_experiment(0.0)
+    for name, value in params.items():
+        slave.set_real([slave._by_name[name][1].value_reference], [value])
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave

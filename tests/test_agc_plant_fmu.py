@@ -9,7 +9,6 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from conftest import require_fmu
-from fmu_harness import Harness
 from fmu_plant import physics
 
 P = dict(physics.DEFAULTS)
@@ -22,17 +21,8 @@ def plant(fmu_dir):
 
 
 @pytest.fixture
-def harness(plant):
-    opened = []
-
-    def open_(start_values=None, name="plant"):
-        h = Harness(plant, name)
-        opened.append(h)
-        return h.start(start_values)
-
-    yield open_
-    for h in opened:
-        h.close()
+def harness(plant, opened):
+    return lambda start_values=None, name="plant": opened(plant, start_values, name)
 
 
 def held(h, v, seconds, dt=1e-3, F_load=0.0):

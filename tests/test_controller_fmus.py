@@ -15,7 +15,6 @@ from fmpy.validation import validate_fmu
 from conftest import ROOT, require_fmu
 from fmu_controller import backstepping, common, pid
 from fmu_controller.pid_fmu import PidController
-from fmu_harness import Harness
 from orchestrator.direct import simulate
 
 NAN, INF = float("nan"), float("inf")
@@ -38,21 +37,6 @@ def controller(request, fmu_dir):
     if name == ADAPTIVE and not (ROOT / "fmu_controller" / "adaptive.py").is_file():
         pytest.skip("fmu_controller/adaptive.py does not exist yet: adaptive FMU not testable")
     return name, require_fmu(fmu_dir, name)
-
-
-@pytest.fixture
-def opened():
-    """Open Harness instances, all closed at the end of the test."""
-    harnesses = []
-
-    def open_(path, start_values=None, name="instance"):
-        h = Harness(path, name)
-        harnesses.append(h)
-        return h.start(start_values)
-
-    yield open_
-    for h in harnesses:
-        h.close()
 
 
 def test_validates_with_no_problem(controller):

@@ -3,6 +3,8 @@ import types
 
 import pytest
 
+from fmu_harness import started_in_process
+
 from fmu_controller import adaptive, common, pid
 from fmu_controller.adaptive_backstepping_fmu import AdaptiveBacksteppingController
 from fmu_controller.controller_slave import ControllerSlave
@@ -10,13 +12,7 @@ from fmu_controller.pid_fmu import PidController
 
 
 def started(cls, **params):
-    slave = cls(instance_name="test")
-    slave.setup_experiment(0.0)
-    for name, value in params.items():
-        slave.set_real([slave._by_name[name][1].value_reference], [value])
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    return slave
+    return started_in_process(cls, **params)
 
 
 def test_variables_come_from_the_law_and_the_contract():

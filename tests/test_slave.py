@@ -4,6 +4,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from fmu_harness import started_in_process
+
 from fmu_common.variables import Var
 from fmu_plant.agc_plant_fmu import AgcPlant
 
@@ -26,13 +28,7 @@ class Diverging(AgcPlant):
 
 
 def started(cls=AgcPlant, **params):
-    slave = cls(instance_name="test")
-    slave.setup_experiment(0.0)
-    for name, value in params.items():
-        slave.set_real([slave._by_name[name][1].value_reference], [value])
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    return slave
+    return started_in_process(cls, **params)
 
 
 def errors(slave):
