@@ -27,7 +27,7 @@ import math
 import operator
 import sys
 import traceback
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import SubElement
 
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
@@ -35,8 +35,6 @@ from pythonfmu.enums import Fmi2Status
 from fmu_common.variables import Var, domain_error
 from fmu_common.units import unit_definitions
 from fmu_common.pythonfmu_workarounds import pin_interpreter_state, restore_script_globals
-
-MODES = ("instantiated", "initialization", "step", "terminated")
 
 
 class GuardedSlave(Fmi2Slave):
@@ -283,16 +281,11 @@ class GuardedSlave(Fmi2Slave):
     def _snapshot(self):
         return {name: getattr(self, name) for name in self._by_name}
 
-    def _restore(self, saved):
-        for name, value in saved.items():
-            setattr(self, name, value)
-
     def _get_fmu_state(self):
         try:
             state = self._snapshot()
             state.update(_mode=self._mode, _time=self._time, _failure=self._failure,
                          _pending=self._pending)
-            state.update(self.extra_state())
             return state
         except Exception:
             self.log_error("fmi2GetFMUstate failed:\n" + traceback.format_exc())
@@ -308,10 +301,6 @@ class GuardedSlave(Fmi2Slave):
             self.after_restore()
         except Exception:
             self.log_error("fmi2SetFMUstate failed:\n" + traceback.format_exc())
-
-    def extra_state(self) -> dict:
-        """Derived, unregistered attributes a restore needs (JSON-serialisable); none here."""
-        return {}
 
     def after_restore(self) -> None:
         """Recompute what is derived from restored variables (parameter caches, ...)."""
