@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from orchestrator.fmi import CosimError, check_finite, close_matches
-from orchestrator.system import System, split_name
+from orchestrator.system import System, require_component, split_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events"}
@@ -93,9 +93,7 @@ class Scenario:
         the scenario's; ``step_size`` and ``stop_time`` override the scenario's.
         """
         for instance, values in self.start_values.items():
-            if instance not in system.components:
-                raise CosimError(f"scenario {self.name}: no component {instance!r}"
-                                 f"{close_matches(instance, system.components)}")
+            require_component(instance, system.components, f"scenario {self.name}")
             for variable, value in values.items():  # values set on the system win
                 system.components[instance].start_values.setdefault(variable, value)
         meta = dict(scenario=self.name, **options.pop("meta", {}))

@@ -71,6 +71,13 @@ def split_name(qualified: str) -> tuple[str, str]:
     return instance, variable
 
 
+def require_component(instance: str, components, context: str = "") -> None:
+    """Refuse an ``instance`` that is not among ``components``, naming the close matches."""
+    if instance not in components:
+        prefix = f"{context}: " if context else ""
+        raise CosimError(f"{prefix}no component {instance!r}{close_matches(instance, components)}")
+
+
 def check_grid(stop_time: float, step_size: float, start_time: float = 0.0) -> int:
     """The number of steps of ``step_size`` from ``start_time`` to ``stop_time``.
 
@@ -109,10 +116,8 @@ class System:
     def connect(self, source: str, target: str) -> None:
         """Connect the output ``source`` (``"a.y"``) to the input ``target`` (``"b.u"``)."""
         for qualified in (source, target):
-            instance, _ = split_name(qualified)
-            if instance not in self.components:
-                raise CosimError(f"connection {source} -> {target}: no component {instance!r}"
-                                 f"{close_matches(instance, self.components)}")
+            require_component(split_name(qualified)[0], self.components,
+                              f"connection {source} -> {target}")
         if any(t == target for _, t in self.connections):
             raise CosimError(f"input {target} is already connected")
         self.connections.append((source, target))
@@ -120,8 +125,7 @@ class System:
     def set_start(self, qualified: str, value) -> None:
         """Set the start value ``"instance.variable"`` (checked against the FMU when run)."""
         instance, variable = split_name(qualified)
-        if instance not in self.components:
-            raise CosimError(f"no component {instance!r}{close_matches(instance, self.components)}")
+        require_component(instance, self.components)
         self.components[instance].start_values[variable] = value
 
     def run(self, stop_time: float, step_size: float, *, start_time: float = 0.0,
@@ -227,9 +231,7 @@ class _Plan:
         if wanted is not None:
             for qualified in wanted:
                 inst, var = split_name(qualified)
-                if inst not in fmus:
-                    raise CosimError(f"record {qualified}: no component {inst!r}"
-                                     f"{close_matches(inst, fmus)}")
+                require_component(inst, fmus, f"record {qualified}")
                 _require(fmus[inst], var, "output", f"record {qualified}")
             wanted |= {source for source, _ in system.connections}
         # Recording layout: time, then each component's outputs, in coupling order.
@@ -252,9 +254,7 @@ class _Plan:
         driven = sorted(set(inputs) | {e[1] for e in events} | set(functions))
         for qualified in driven:
             inst, var = split_name(qualified)
-            if inst not in fmus:
-                raise CosimError(f"input {qualified}: no component {inst!r}"
-                                 f"{close_matches(inst, fmus)}")
+            require_component(inst, fmus, f"input {qualified}")
             _require(fmus[inst], var, "input", f"scenario input {qualified}")
             if qualified in connected:
                 raise CosimError(f"input {qualified} is connected; a scenario cannot drive it")
