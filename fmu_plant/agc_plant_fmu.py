@@ -19,8 +19,11 @@ class AgcPlant(Fmi2Slave):
         Var("v", "V", 0.0, "Drive command voltage, the dead-zone input v(t)"),
         Var("F_load", "N", 0.0, "External load force on the piston, opposing extension "
                                 "(rolling force)"),
+        Var("k_load", "N/m", 0.0, "Stiffness dF/dx of the load about x_load: the plant applies "
+                                  "F_load + k_load*(x - x_load) inside its step (0: F_load)"),
+        Var("x_load", "m", 0.0, "Piston position at which F_load was evaluated (with k_load)"),
     )
-    INPUT_LIMITS = {"v": 1e3, "F_load": 1e9}
+    INPUT_LIMITS = {"v": 1e3, "F_load": 1e9, "k_load": 1e12, "x_load": 10.0}
     OUTPUTS = (
         Var("x", "m", 0.0, "Piston displacement x_c (state x1)"),
         Var("xdot", "m/s", 0.0, "Piston velocity (state x2)"),
@@ -43,7 +46,8 @@ class AgcPlant(Fmi2Slave):
 
     def step(self, current_time, step_size):
         state = (self.x, self.xdot, self.p_L, self.z)
-        self._publish(physics.advance(state, (self.v, self.F_load), step_size, self.params))
+        self._publish(physics.advance(state, (self.v, self.F_load, self.k_load, self.x_load),
+                                      step_size, self.params))
 
     def _publish(self, state):
         outputs = physics.outputs(0.0, state, (self.v, self.F_load), self.params)

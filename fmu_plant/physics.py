@@ -2,7 +2,8 @@ r"""Physics of the pump-controlled AGC cylinder (Qiu et al., Actuators 2025, 14,
 
 Plain functions of floats, free of FMI, in the ``f(t, x, u, params)`` style of python-control.
 State ``x = (x_c, xdot, p_L, z)``: piston displacement, velocity, load pressure and LuGre mean
-bristle deflection. Inputs ``u = (v, F_load)``: drive command voltage and external load force.
+bristle deflection. Inputs ``u = (v, F_load[, k_load, x_load])``: drive command voltage, external load force and,
+optionally, the load's stiffness about the position it was evaluated at (see below).
 
 Equations as implemented (signs re-derived from the physics; the PDF text lost them):
 
@@ -22,7 +23,14 @@ Flow continuity of the two chambers (paper eq. 4, ``C_t`` the total leakage)::
 
 Force balance (paper eq. 5 with the rolling load added; ``F_load > 0`` opposes extension)::
 
-    m_c d(xdot)/dt = A_c p_L - F_f - F_load
+    m_c d(xdot)/dt = A_c p_L - F_f - F_L,    F_L = F_load + k_load (x_c - x_load)
+
+``k_load`` [N/m] and ``x_load`` [m] (both 0 by default: ``F_L = F_load``) let a load that depends
+on the position, such as the roll stand with the strip in the gap, be coupled without lagging it
+a communication step: the stand sends the force ``F_load`` it computed at the position
+``x_load`` and its slope ``k_load = dF/dx`` there, and the plant follows the linearised load
+inside its step. A lagged stiff spring (several 1e9 N/m on 2000 kg, ``omega dt`` > 1 at 1 ms) is
+unstable in a co-simulation; the linearised one is exact at ``x_load`` and second order away.
 
 LuGre friction with a Stribeck curve (paper eq. 6)::
 
@@ -88,7 +96,14 @@ DEFAULTS = defaults(PARAMETERS)
 
 #: Order of the state vector used by :func:`derivatives` and :func:`advance`.
 STATE_NAMES = ("x", "xdot", "p_L", "z")
-INPUT_NAMES = ("v", "F_load")
+INPUT_NAMES = ("v", "F_load", "k_load", "x_load")
+
+
+def load_inputs(u):
+    """``(v, F_load, k_load, x_load)`` from ``u``; a 2-tuple ``(v, F_load)`` means no stiffness."""
+    if len(u) > 2:
+        return u[0], u[1], u[2], u[3]
+    return u[0], u[1], 0.0, 0.0
 
 
 def validate_parameters(params) -> list[str]:
@@ -152,8 +167,8 @@ def derivatives(t, x, u, params):
         Time [s] (the plant is time-invariant; kept for the python-control signature).
     x : sequence of 4 floats
         State ``(x_c [m], xdot [m/s], p_L [Pa], z [m])``.
-    u : sequence of 2 floats
-        Inputs ``(v [V], F_load [N])``.
+    u : sequence of 2 or 4 floats
+        Inputs ``(v [V], F_load [N])`` or ``(v, F_load, k_load [N/m], x_load [m])``.
     params : mapping
         Parameter values by the names of :data:`PARAMETERS`.
 
@@ -162,8 +177,9 @@ def derivatives(t, x, u, params):
     tuple of 4 floats
         ``(dx_c/dt, dxdot/dt, dp_L/dt, dz/dt)``.
     """
-    _, xdot, p_L, z = x
-    v, F_load = u
+    x_c, xdot, p_L, z = x
+    v, F_load, k_load, x_load = load_inputs(u)
+    F_load = F_load + k_load * (x_c - x_load)
     q_L = load_flow(v, params)
     zdot = bristle_rate(xdot, z, params)
     F_f = params["sigma0"] * z + params["sigma1"] * zdot + params["sigma2"] * xdot
@@ -176,7 +192,7 @@ def derivatives(t, x, u, params):
 def outputs(t, x, u, params):
     """Output map: ``dict`` of x, xdot, p_L, z, F_f, u (dead-zone output), q_L."""
     x_c, xdot, p_L, z = x
-    v, _ = u
+    v = u[0]
     dz_u = dead_zone(v, params["m_r"], params["m_l"], params["b_r"], params["b_l"])
     return {"x": x_c, "xdot": xdot, "p_L": p_L, "z": z,
             "F_f": friction_force(xdot, z, params), "u": dz_u,
@@ -201,8 +217,8 @@ def advance(x, u, dt, params):
     ----------
     x : sequence of 4 floats
         State at the start of the step (see :func:`derivatives`).
-    u : sequence of 2 floats
-        ``(v, F_load)``, held constant over the step (zero-order hold).
+    u : sequence of 2 or 4 floats
+        ``(v, F_load[, k_load, x_load])``, held constant over the step (zero-order hold).
     dt : float
         Step length [s], > 0.
     params : mapping
@@ -220,7 +236,8 @@ def advance(x, u, dt, params):
     simulation.
     """
     x_c, xdot, p_L, z = x
-    v, F_load = u
+    v, F_load, k_load, x_load = load_inputs(u)
+    F_load -= k_load * x_load       # F_L = F_load + k_load x_c, with x_c at each stage
     A_c, m_c, C_t = params["A_c"], params["m_c"], params["C_t"]
     sigma0, sigma1, sigma2 = params["sigma0"], params["sigma1"], params["sigma2"]
     F_c, dF = params["F_c"], params["F_s"] - params["F_c"]
@@ -237,7 +254,7 @@ def advance(x, u, dt, params):
         w = xdot
         a = abs(w)
         zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load) / m_c
+        vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load - k_load * x_c) / m_c
         pd1 = k_p * (q_L - A_c * w - C_t * p_L)
         # k2
         w = xdot + h2 * vd1
@@ -245,7 +262,8 @@ def advance(x, u, dt, params):
         pp = p_L + h2 * pd1
         a = abs(w)
         zd2 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load) / m_c
+        vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load
+               - k_load * (x_c + h2 * xdot)) / m_c
         pd2 = k_p * (q_L - A_c * w - C_t * pp)
         x2 = w
         # k3
@@ -254,7 +272,8 @@ def advance(x, u, dt, params):
         pp = p_L + h2 * pd2
         a = abs(w)
         zd3 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load) / m_c
+        vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load
+               - k_load * (x_c + h2 * x2)) / m_c
         pd3 = k_p * (q_L - A_c * w - C_t * pp)
         x3 = w
         # k4
@@ -263,7 +282,8 @@ def advance(x, u, dt, params):
         pp = p_L + h * pd3
         a = abs(w)
         zd4 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load) / m_c
+        vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load
+               - k_load * (x_c + h * x3)) / m_c
         pd4 = k_p * (q_L - A_c * w - C_t * pp)
 
         x_c += h6 * (xdot + 2.0 * x2 + 2.0 * x3 + w)

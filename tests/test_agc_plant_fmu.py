@@ -196,3 +196,15 @@ def test_a_process_that_ran_the_plant_exits_cleanly(plant):
     result = subprocess.run([sys.executable, "-c", script, str(plant), tests], capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
+
+
+def test_load_stiffness_inputs_follow_the_physics(harness):
+    """k_load and x_load reach the force balance: the FMU equals physics.advance with them."""
+    h = harness()
+    u = (1.0, 2e5, 3e9, 1e-4)
+    h.set(v=u[0], F_load=u[1], k_load=u[2], x_load=u[3])
+    state = (0.0, 0.0, 0.0, 0.0)
+    for _ in range(50):
+        assert h.step(1e-3) == 0
+        state = physics.advance(state, u, 1e-3, P)
+    assert h.get("x", "xdot", "p_L", "z") == list(state)

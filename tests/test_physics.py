@@ -125,3 +125,31 @@ def test_static_friction_below_coulomb_is_impossible():
     errors = physics.validate_parameters({**P, "F_s": 2000.0})
     assert errors and "F_s" in errors[0] and "F_c" in errors[0]
     assert physics.validate_parameters(P) == []
+
+
+def test_linearised_load_is_a_spring_about_x_load():
+    """``F_L = F_load + k_load (x - x_load)``: RK4 against LSODA on a spring of the stand's
+    order (3e9 N/m) preloaded to 2e5 N about 0.1 mm, with 1 V on the drive. Fine substeps: this
+    checks the equation, not the integrator's accuracy on the stiffer combined mode."""
+    u = (1.0, 2e5, 3e9, 1e-4)
+    fine = dict(P, max_substep=2e-5)
+    x, ours = (0.0, 0.0, 0.0, 0.0), []
+    for _ in range(200):
+        x = physics.advance(x, u, 1e-3, fine)
+        ours.append(x)
+    sol = solve_ivp(lambda t, y: physics.derivatives(t, y, u, P), (0.0, 0.2), np.zeros(4),
+                    method="LSODA", rtol=1e-11, atol=[1e-13, 1e-11, 1e-3, 1e-15],
+                    t_eval=np.arange(1, 201) * 1e-3)
+    assert np.max(np.abs(np.array(ours)[:, 0] - sol.y[0])) < 1e-9
+    # the spring is in the force balance: at the end the pressure carries it
+    F_L = 2e5 + 3e9 * (ours[-1][0] - 1e-4)
+    assert P["A_c"] * ours[-1][2] == pytest.approx(F_L + physics.friction_force(
+        ours[-1][1], ours[-1][3], P), rel=1e-3)
+
+
+def test_two_inputs_mean_no_load_stiffness():
+    state = (1e-4, 1e-3, 2e6, 1e-6)
+    assert physics.derivatives(0.0, state, (1.0, 5e4), P) == \
+        physics.derivatives(0.0, state, (1.0, 5e4, 0.0, 0.0), P)
+    assert physics.advance(state, (1.0, 5e4), 1e-3, P) == \
+        physics.advance(state, (1.0, 5e4, 0.0, 123.0), 1e-3, P)
