@@ -100,6 +100,35 @@ class GuardedSlave(Fmi2Slave):
         self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
         self._read_dynamic = operator.attrgetter(*self._dynamic) if len(self._dynamic) > 1 \
             else (lambda obj: tuple(getattr(obj, n) for n in self._dynamic))
+        self._apply_packed_start_values()
+
+    #: start values an SSP export packs into its copy of the FMU (orchestrator/ssp.py)
+    START_VALUES_FILE = "start_values.json"
+
+    def _apply_packed_start_values(self) -> None:
+        """Take ``resources/start_values.json`` ({name: value} of parameters and inputs), when
+        the FMU carries one, as this instance's start values: a host that applies no SSP
+        parameter set (ecos with a plain ``init``) then runs the exported experiment. Values
+        go through the same checks as any other: a bad one is reported at initialisation."""
+        if not self.resources:
+            return
+        try:
+            import json
+            import os
+
+            path = os.path.join(self.resources, self.START_VALUES_FILE)
+            if not os.path.isfile(path):
+                return
+            with open(path, encoding="utf-8") as handle:
+                values = json.load(handle)
+            settable = {s.name for s in self.PARAMETERS + self.INPUTS}
+            for name, value in values.items():
+                if name in settable:
+                    setattr(self, name, float(value))
+                else:
+                    self._failure = f"{self.START_VALUES_FILE}: {name!r} is not settable"
+        except Exception:  # never let an exception reach the binary
+            self._failure = f"{self.START_VALUES_FILE}: {traceback.format_exc(limit=1)}"
 
     # ---- what a model implements ------------------------------------------------------
     def initialize(self) -> None:

@@ -25,7 +25,9 @@ from pathlib import Path
 from typing import Callable
 
 from orchestrator import build as builder
+from orchestrator.checks import parse_set
 from orchestrator.fmi import CosimError, close_matches
+from orchestrator.system import check_grid
 
 #: modules that register further subcommands; skipped when they do not exist
 PLUGINS = ("orchestrator.sweep", "orchestrator.report")
@@ -33,6 +35,7 @@ LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_contr
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
 log = logging.getLogger("agc-cosim")
+_WARNED: set = set()  # warnings said once per process (compare runs three controllers)
 
 
 @dataclass
@@ -60,26 +63,6 @@ def command(name: str, help: str):
 
 
 # ---- shared helpers -------------------------------------------------------------------------
-def parse_set(items) -> dict[str, dict[str, float]]:
-    """``["plant.F_c=3250", ...]`` -> ``{"plant": {"F_c": 3250.0}}``."""
-    out: dict[str, dict] = {}
-    for item in items or ():
-        name, eq, text = item.partition("=")
-        instance, dot, variable = name.strip().partition(".")
-        if not eq or not dot or not instance or not variable:
-            raise CosimError(f"--set {item!r}: expected INSTANCE.NAME=VALUE")
-        if instance not in ("plant", "controller"):
-            raise CosimError(f"--set {item!r}: no instance {instance!r}"
-                             f"{close_matches(instance, ['plant', 'controller'])} "
-                             "(instances: plant, controller)")
-        try:
-            value = float(text)
-        except ValueError:
-            raise CosimError(f"--set {item!r}: {text!r} is not a number") from None
-        out.setdefault(instance, {})[variable] = value
-    return out
-
-
 def gain_set(controller: str, name: str | None) -> dict:
     """The start values of the gain set ``name`` of ``controller``'s law module."""
     if not name:
@@ -146,24 +129,32 @@ def loop_system(fmu_dir: Path, controller: str, sets: dict, gains: str | None,
 
 def simulate(args, controller: str, fmu_dir: Path):
     """Run ``args.scenario`` with ``controller``; ``(scenario, result, metrics)``."""
-    from orchestrator import metrics, scenario as scenarios
+    from orchestrator import checks, metrics, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
     system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling)
+    checks.check_against_fmus(system, scenario)
+    warning = checks.step_warning(system, args.step or scenario.step_size)
+    if warning and warning not in _WARNED:
+        _WARNED.add(warning)
+        print(f"agc-cosim: warning: {warning}", file=sys.stderr)
     result = scenario.run(system, step_size=args.step, stop_time=args.stop_time,
                           coupling=args.coupling, meta={"controller": controller})
     loads = scenario.event_times("plant.F_load")
     return scenario, result, metrics.from_result(result, t_load=loads[0] if loads else None)
 
 
-def check_experiment(args, controllers) -> None:
-    """Fail fast, before any FMU is built or loaded: scenario, ``--set`` and ``--gains``."""
-    from orchestrator import scenario as scenarios
+def check_experiment(args, controllers, scenario_name=None) -> tuple[float, float]:
+    """Fail fast, before any FMU is built or loaded: scenario, ``--step`` against the stop
+    time, ``--set`` syntax and ``--gains``; ``(stop_time, step)`` of the run."""
+    from orchestrator import checks, scenario as scenarios
 
-    scenarios.load(args.scenario)
+    scenario = scenarios.load(scenario_name or args.scenario)
+    times = checks.check_static(scenario, args.step, getattr(args, "stop_time", None))
     parse_set(args.set)
     for controller in controllers:
         gain_set(controller, args.gains)
+    return times
 
 
 def _experiment_arguments(parser):
@@ -259,22 +250,31 @@ def _scenarios(args):
 
 @command("export-ssp", "write the wired loop as an SSP 1.0 archive")
 def _export_ssp(args):
-    from orchestrator import scenario as scenarios, ssp
+    from orchestrator import checks, scenario as scenarios, ssp
 
+    output = checks.output_path(args.output, ".ssp")
     s = scenarios.load(args.scenario) if args.scenario else None
+    if s is not None:
+        stop_time, step = checks.check_static(s, args.step, None)
+    else:
+        stop_time, step = 3.0, (1e-3 if args.step is None else args.step)
+        check_grid(stop_time, step)
     sets = parse_set(args.set)
     gain_set(args.controller, args.gains)
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling)
-    stop_time, step, inputs = 3.0, 1e-3, {}
-    if s is not None:
-        for instance, values in s.start_values.items():
-            for variable, value in values.items():
-                system.components[instance].start_values.setdefault(variable, value)
-        stop_time, step, inputs = s.stop_time, s.step_size, dict(s.inputs)
-    path = ssp.export_ssp(system, args.output, stop_time=stop_time, step_size=args.step or step,
-                          inputs=inputs)
+    checks.check_against_fmus(system, s)
+    for warning in filter(None, [checks.step_warning(system, step),
+                                 ssp.coupling_warning(system, s, step, args.coupling)]):
+        print(f"agc-cosim: warning: {warning}", file=sys.stderr)
+    path = ssp.export_ssp(s.configured(system) if s else system, output,
+                          stop_time=stop_time, step_size=step,
+                          inputs=dict(s.inputs) if s else {}, events=s.events if s else ())
     print(path)
+    if s is not None and s.events:
+        print(f"agc-cosim: {len(s.events)} scenario events: in the SSD for ecos, and in "
+              f"{ssp.scenario_path(path)} for libcosim (cosim run ... --scenario FILE)",
+              file=sys.stderr)
 
 
 @_export_ssp.configure

@@ -96,6 +96,21 @@ class CosimError(Exception):
     """Any error of the orchestrator: a missing FMU, an unknown name, a bad step, a failed call."""
 
 
+def read_description(path, name: str = ""):
+    """fmpy's model description of the FMU ``path``; a CosimError for a missing file, a
+    truncated archive, a broken ``modelDescription.xml`` or anything else fmpy cannot read."""
+    path = Path(path)
+    label = f"{name}: " if name else ""
+    if not path.is_file():
+        raise CosimError(f"{label}FMU {path} not found")
+    try:
+        return read_model_description(str(path))
+    except Exception as error:  # noqa: BLE001 - BadZipFile, XMLSyntaxError, KeyError, ...
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise CosimError(f"{label}cannot read {path}: {type(error).__name__}: {reason}") \
+            from error
+
+
 def close_matches(name: str, candidates) -> str:
     """`` (did you mean a, b?)`` for the closest of ``candidates``, or an empty string."""
     matches = difflib.get_close_matches(name, list(candidates), n=4, cutoff=0.5)
@@ -118,17 +133,13 @@ class Fmu:
     def __init__(self, path, name: str, keep_log: int = 50):
         self.path = Path(path)
         self.name = name
-        if not self.path.is_file():
-            raise CosimError(f"{name}: FMU {self.path} not found")
-        try:
-            self.description = read_model_description(str(self.path))
-        except Exception as error:  # fmpy raises plain exceptions on a broken archive
-            raise CosimError(f"{name}: cannot read {self.path}: {error}") from error
+        self.description = read_description(self.path, name)
         if self.description.fmiVersion != "2.0" or self.description.coSimulation is None:
             raise CosimError(f"{name}: {self.path.name} is not an FMI 2.0 Co-Simulation FMU")
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.logger = logging.getLogger(f"fmu.{name}")
         self.recent_log: deque[str] = deque(maxlen=keep_log)
+        self.errors_logged = 0      # messages of status Error or worse, since instantiation
         self._slave = None
         self._unzipdir = _extracted(self.path)
         _INSTANCES[name] = self
@@ -150,6 +161,8 @@ class Fmu:
     # ---- logging ----------------------------------------------------------------------
     def _log(self, status: int, text: str) -> None:
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        if status >= 3:
+            self.errors_logged += 1
         self.recent_log.append(f"[{label}] {text}")
         self.logger.log(LEVELS[status] if 0 <= status < len(LEVELS) else logging.ERROR, "%s", text)
 

@@ -18,8 +18,9 @@ TOLERANCE = 1e-6
 #: chattering: RMS of v about its centred 20 ms moving average, over the last CHATTER_SPAN s at
 #: rest (before the load step, or the end of the run)
 CHATTER_WINDOW, CHATTER_SPAN = 0.02, 1.0
-#: limit cycle, judged over the last LC_WINDOW s of the run: see :func:`limit_cycle`
-LC_WINDOW, LC_V_PP, LC_CHANGES = 0.5, 0.05, 4
+#: limit cycle, judged over the last LC_WINDOW s of the run (at least LC_MIN_SAMPLES samples)
+#: with the reference at rest: see :func:`limit_cycle`
+LC_WINDOW, LC_V_PP, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC = 0.5, 0.05, 4, 6, 0.5
 
 
 def peak_abs(y) -> float:
@@ -74,27 +75,79 @@ def chatter_rms(t, v, t_from: float, t_to: float = math.inf,
     return float(np.sqrt(np.mean((v[half:len(v) - half] - mean) ** 2)))
 
 
-def limit_cycle(t, e, v, t_from: float, v_pp: float = LC_V_PP, tol: float = TOLERANCE,
-                changes: int = LC_CHANGES) -> dict:
-    """A sustained oscillation from ``t_from`` on: ``v`` swinging by more than ``v_pp`` with at
-    least ``changes`` sign changes of ``v - mean(v)`` in each half of the window, or ``|e|``
-    leaving ``tol`` at least twice (a steady offset leaves it once, a settled loop never).
+def _at_rest_from(t, x_d, tol: float) -> float:
+    """The time from which ``x_d`` stays within ``tol`` of its final value (its last move)."""
+    moving = np.flatnonzero(np.abs(x_d - x_d[-1]) >= tol)
+    return float(t[0]) if moving.size == 0 else float(t[min(moving[-1] + 1, len(t) - 1)])
 
-    Returns ``dict(cycle, v_pp, v_flips, e_excursions)``.
+
+def _periodicity(r) -> float:
+    """The largest normalised autocorrelation of ``r`` at a lag of 2 samples to half its
+    length: near 1 for a periodic signal (a relay swinging every sample has it at lag 2), near
+    0 for noise. 0 when there are too few samples or nothing varies."""
+    r = r - np.mean(r)
+    n = len(r)
+    energy = float(np.dot(r, r))
+    if n < 4 or energy == 0.0:
+        return 0.0
+    lags = range(2, n // 2 + 1)
+    return max(float(np.dot(r[:-k], r[k:])) / energy * n / (n - k) for k in lags)
+
+
+def _sustained_swing(r, floor: float, changes: int) -> tuple[bool, float, int]:
+    """``(swinging, peak-to-peak, sign changes)`` of ``r`` about its mean: more than ``floor``
+    peak to peak, at least ``changes`` sign changes (a hysteresis of 10 % of the swing keeps
+    noise on a slope from counting), and the second half swinging at least half as much as
+    the first (a decaying transient does not)."""
+    ac = r - np.mean(r)
+    swing = float(np.ptp(ac)) if len(ac) else 0.0
+    band, side, flips = 0.1 * swing, 0, 0
+    for value in ac:
+        new = 1 if value > band else (-1 if value < -band else side)
+        flips += side != 0 and new != side
+        side = new
+    half = len(ac) // 2
+    sustained = half >= 2 and np.ptp(ac[half:]) >= 0.5 * np.ptp(ac[:half])
+    return bool(swing > floor and flips >= changes and sustained), swing, int(flips)
+
+
+def limit_cycle(t, e, v, t_from: float, x_d=None, v_pp: float = LC_V_PP,
+                tol: float = TOLERANCE, changes: int = LC_CHANGES) -> dict:
+    """Whether the loop oscillates by itself: one score, for any communication step.
+
+    Judged over the samples from ``t_from`` on where the reference ``x_d`` is at rest (its
+    final value to within ``tol``), extended back to :data:`LC_MIN_SAMPLES` samples when the
+    step is long (a 0.3 s step leaves only two samples in the last 0.5 s) but never into the
+    reference's motion: an error that follows a moving set-point (a step still being shaped, a
+    sine) is the forced response, not a limit cycle, and is not scored as one. There, a limit
+    cycle is the error ``e`` swinging by more than ``2 tol`` or the command ``v`` by more than
+    ``v_pp``, with at least ``changes`` sign changes about the mean, not decaying (the second
+    half swings at least half as much as the first) and periodic (normalised autocorrelation
+    above :data:`LC_PERIODIC` at some lag: sensor noise through a stable loop changes sign as
+    often but repeats nothing). A steady offset (no swing) is not a cycle.
+
+    Returns ``dict(cycle, judged, t_from, samples, e_pp, v_pp, v_flips, periodicity)``.
     """
     t, e, v = (np.asarray(a, float) for a in (t, e, v))
-    keep = t >= t_from
-    t, e, v = t[keep], e[keep], v[keep]
-    ac = v - np.mean(v) if len(v) else v
-    flips = np.flatnonzero(np.sign(ac[1:]) * np.sign(ac[:-1]) < 0)
-    half = len(v) // 2
-    sustained = min(np.count_nonzero(flips < half), np.count_nonzero(flips >= half)) >= changes
-    outside = np.abs(e) >= tol
-    excursions = int(outside[0]) + int(np.count_nonzero(outside[1:] & ~outside[:-1])) \
-        if len(e) else 0
-    swing = float(np.ptp(v)) if len(v) else math.nan
-    return dict(cycle=bool((swing > v_pp and sustained) or excursions >= 2), v_pp=swing,
-                v_flips=int(len(flips)), e_excursions=excursions)
+    rest = _at_rest_from(t, np.asarray(x_d, float), tol) if x_d is not None and len(t) \
+        else (float(t[0]) if len(t) else 0.0)
+    start = max(t_from, rest)
+    keep = np.flatnonzero(t >= start - 1e-12)
+    if len(keep) < LC_MIN_SAMPLES:   # a long step: the last LC_MIN_SAMPLES samples at rest
+        first = max(0, len(t) - LC_MIN_SAMPLES)
+        keep = np.flatnonzero((np.arange(len(t)) >= first) & (t >= rest - 1e-12))
+    out = dict(cycle=False, judged=len(keep) >= 4, t_from=float(t[keep[0]]) if len(keep)
+               else math.nan, samples=int(len(keep)), e_pp=math.nan, v_pp=math.nan, v_flips=0,
+               periodicity=0.0)
+    if not out["judged"]:
+        return out
+    e_w, v_w = e[keep], v[keep]
+    e_cycle, out["e_pp"], e_flips = _sustained_swing(e_w, 2 * tol, changes)
+    v_cycle, out["v_pp"], out["v_flips"] = _sustained_swing(v_w, v_pp, changes)
+    out["periodicity"] = max(_periodicity(e_w) if e_cycle else 0.0,
+                             _periodicity(v_w) if v_cycle else 0.0)
+    out["cycle"] = bool((e_cycle or v_cycle) and out["periodicity"] > LC_PERIODIC)
+    return out
 
 
 def load_response(t, e, t_load: float, tol: float = TOLERANCE) -> tuple[float, float]:
@@ -126,7 +179,7 @@ def closed_loop(t, x, x_d, v, t_load: float | None = None, tol: float = TOLERANC
         "peak_abs_v_V": peak_abs(v),
         "iae_m_s": iae(t[before], e[before]),
         "chatter_rms_V": chatter_rms(t, v, t_rest - CHATTER_SPAN, t_rest),
-        "limit_cycle": limit_cycle(t, e, v, t[-1] - LC_WINDOW, tol=tol)["cycle"],
+        "limit_cycle": limit_cycle(t, e, v, t[-1] - LC_WINDOW, x_d=x_d, tol=tol)["cycle"],
     }
     if t_load is not None:
         out["load_peak_abs_e_m"], out["load_recovery_s"] = load_response(t, e, t_load, tol)

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from orchestrator.fmi import CosimError, check_finite, close_matches
-from orchestrator.system import System, require_component, split_name
+from orchestrator.system import System, check_grid, require_component, split_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events"}
@@ -46,30 +46,48 @@ class Scenario:
     events: list = field(default_factory=list)
 
     @classmethod
-    def from_dict(cls, name: str, data: dict) -> "Scenario":
+    def from_dict(cls, name: str, data) -> "Scenario":
+        """The scenario ``name`` from its parsed JSON ``data``; a CosimError naming the first
+        problem (wrong shape, a missing or non-finite number, an event outside the run)."""
+        where = f"scenario {name}"
+        if not isinstance(data, dict):
+            raise CosimError(f"{where}: the top level must be a JSON object, not "
+                             f"{_json_type(data)}")
         unknown = set(data) - KEYS
         if unknown:
-            raise CosimError(f"scenario {name}: unknown keys {', '.join(sorted(unknown))} "
+            raise CosimError(f"{where}: unknown keys {', '.join(sorted(unknown))} "
                              f"(known: {', '.join(sorted(KEYS))})")
-        try:
-            events = [Event(check_finite(f"scenario {name}: event time", e["time"]),
-                            str(e["variable"]), check_finite(f"scenario {name}: {e['variable']}",
-                                                             e["value"]))
-                      for e in data.get("events", [])]
-            scenario = cls(name=name, description=str(data.get("description", "")),
-                           stop_time=check_finite(f"scenario {name}: stop_time", data["stop_time"]),
-                           step_size=check_finite(f"scenario {name}: step_size",
-                                                  data.get("step_size", 1e-3)),
-                           start_values={str(k): dict(v) for k, v in
-                                         data.get("start_values", {}).items()},
-                           inputs={str(k): check_finite(f"scenario {name}: {k}", v)
-                                   for k, v in data.get("inputs", {}).items()},
-                           events=sorted(events, key=lambda e: e.time))
-        except (KeyError, TypeError, AttributeError) as error:
-            raise CosimError(f"scenario {name}: malformed ({error!r})") from error
-        for qualified in list(scenario.inputs) + [e.variable for e in scenario.events]:
+        if "stop_time" not in data:
+            raise CosimError(f"{where}: stop_time is missing")
+        stop_time = check_finite(f"{where}: stop_time", data["stop_time"])
+        step_size = check_finite(f"{where}: step_size", data.get("step_size", 1e-3))
+        check_grid(stop_time, step_size)  # positive, and the step divides the run
+        start_values = _mapping(data.get("start_values", {}), f"{where}: start_values")
+        for instance, values in start_values.items():
+            values = _mapping(values, f"{where}: start_values.{instance}")
+            start_values[instance] = {str(k): check_finite(f"{where}: {instance}.{k}", v)
+                                      for k, v in values.items()}
+        inputs = {str(k): check_finite(f"{where}: {k}", v) for k, v in
+                  _mapping(data.get("inputs", {}), f"{where}: inputs").items()}
+        raw_events = data.get("events", [])
+        if not isinstance(raw_events, list):
+            raise CosimError(f"{where}: events must be a list, not {_json_type(raw_events)}")
+        events = []
+        for k, e in enumerate(raw_events):
+            if not isinstance(e, dict) or set(e) != {"time", "variable", "value"}:
+                raise CosimError(f"{where}: event {k} must be an object with exactly time, "
+                                 f"variable and value; got {json.dumps(e)[:80]}")
+            time = check_finite(f"{where}: event {k} time", e["time"])
+            if not 0.0 <= time <= stop_time:
+                raise CosimError(f"{where}: event {k} at t = {time:g} s lies outside the run "
+                                 f"[0, {stop_time:g}] s")
+            events.append(Event(time, str(e["variable"]),
+                                check_finite(f"{where}: event {k} value", e["value"])))
+        for qualified in list(inputs) + [e.variable for e in events]:
             split_name(qualified)
-        return scenario
+        return cls(name=name, description=str(data.get("description", "")),
+                   stop_time=stop_time, step_size=step_size, start_values=start_values,
+                   inputs=inputs, events=sorted(events, key=lambda e: e.time))
 
     def value_at(self, variable: str, t):
         """The scenario's value of ``variable`` at the times ``t`` (after the events at t)."""
@@ -85,6 +103,18 @@ class Scenario:
     def event_times(self, variable: str) -> list[float]:
         return [e.time for e in self.events if e.variable == variable]
 
+    def configured(self, system: System) -> System:
+        """A copy of ``system`` with this scenario's start values added; ``system`` itself is
+        left as it was, so the next scenario run on it starts from its own values."""
+        for instance in self.start_values:
+            require_component(instance, system.components, f"scenario {self.name}")
+        copy = System()
+        copy.components = {
+            name: replace(c, start_values={**self.start_values.get(name, {}), **c.start_values})
+            for name, c in system.components.items()}
+        copy.connections = list(system.connections)
+        return copy
+
     def run(self, system: System, step_size: float | None = None,
             stop_time: float | None = None, **options):
         """Run ``system`` through this scenario; the :class:`~orchestrator.results.Result`.
@@ -92,16 +122,24 @@ class Scenario:
         Start values already set on the system's components (``--set``) take precedence over
         the scenario's; ``step_size`` and ``stop_time`` override the scenario's.
         """
-        for instance, values in self.start_values.items():
-            require_component(instance, system.components, f"scenario {self.name}")
-            for variable, value in values.items():  # values set on the system win
-                system.components[instance].start_values.setdefault(variable, value)
+        system = self.configured(system)
         meta = dict(scenario=self.name, **options.pop("meta", {}))
         return system.run(stop_time if stop_time is not None else self.stop_time,
                           step_size if step_size is not None else self.step_size,
                           inputs=self.inputs,
                           events=[(e.time, e.variable, e.value) for e in self.events],
                           meta=meta, **options)
+
+
+def _json_type(value) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            type(None): "null"}.get(type(value), "a number")
+
+
+def _mapping(value, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise CosimError(f"{where} must be an object, not {_json_type(value)}")
+    return dict(value)
 
 
 def scenario_names() -> list[str]:
@@ -119,8 +157,10 @@ def load(name_or_path) -> Scenario:
                          f"known: {', '.join(scenario_names())}")
     try:
         data = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise CosimError(f"scenario file {path}: invalid JSON ({error})") from error
+    except OSError as error:
+        raise CosimError(f"scenario file {path}: cannot read it ({error})") from error
     return Scenario.from_dict(path.stem, data)
 
 

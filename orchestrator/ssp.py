@@ -7,26 +7,50 @@ causality and unit; the units are defined in ``Units`` with the FMU's base-unit 
 ``DefaultExperiment`` carries the Open Simulation Platform's fixed-step annotation, which
 libcosim reads for its step size (other tools ignore it, as SSP allows).
 
+What the hosts apply, and so what the archive carries (measured in tests/test_interop_*.py):
+
+* start values: libcosim applies a component's first ``ParameterBinding`` at load; ecos applies
+  a parameter set only when it is named (``init(parameter_set=...)``, ``--parameterSet``), and
+  with a plain ``init`` nothing of the SSD. So each embedded FMU that gets start values other
+  than its own carries them as its own start values (``resources/start_values.json``, applied
+  by :class:`fmu_common.slave.GuardedSlave` at instantiation, and the same values as ``start``
+  in its ``modelDescription.xml``); the ``.ssv`` files hold them too, all under one set name,
+  :data:`PARAMETER_SET`, so ``--parameterSet initial`` gives the same run;
+* timed events (SSP 1.0 has none): written for each host in the form it runs -- an OSP
+  scenario file next to the archive (``<name>-scenario.json``: ``cosim run`` ``--scenario``,
+  libcosim's scenario manager), and ecos' scenario inside the SSD (a ``DefaultExperiment``
+  annotation of type ``com.github.ecos-platform.scenario``, which ecos loads with the
+  archive). Each event is put on the communication step it acts at in the project's master
+  (the first step starting at or after its time), with an ``end`` at the stop time so that
+  libcosim does not drop the overrides one step after the last event.
+
 The documents use the SSP 1.0 namespaces with the prefixes of the standard's examples (``ssd``,
 ``ssc``, ``ssv``): libcosim reads the XML by those literal prefixes. They validate against the
 SSP 1.0 schemas (fmpy ships them: :func:`validate`).
 """
 from __future__ import annotations
 
+import io
+import json
+import logging
 import math
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from fmpy import read_model_description
-
-from orchestrator.fmi import CosimError
+from orchestrator.fmi import CosimError, read_description
 from orchestrator.system import System, split_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+      "ecos": "http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig"}
+log = logging.getLogger(__name__)
+#: the one name of every component's parameter set (ecos applies a set by name, to all)
+PARAMETER_SET = "initial"
+#: the FMU layer's file of packed start values (fmu_common.slave.GuardedSlave)
+START_VALUES_FILE = "start_values.json"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -93,8 +117,76 @@ def _start_values(description, start_values: dict) -> dict:
     return values
 
 
+def event_steps(events, step_size: float) -> list[tuple[float, str, str, float]]:
+    """``[(time, instance, variable, value)]``: each event at the start of the step it acts
+    at in the project's master (the first step starting at or after its time)."""
+    out = []
+    for event in events:
+        time, qualified, value = (event.time, event.variable, event.value) \
+            if hasattr(event, "variable") else event
+        k = max(0, math.ceil(float(time) / step_size - 1e-6))
+        out.append((k * step_size, *split_name(qualified), float(value)))
+    return sorted(out, key=lambda e: e[0])
+
+
+def osp_scenario(events, step_size: float, stop_time: float, name: str = "") -> dict:
+    """The OSP scenario (libcosim's JSON) of ``events``, with ``end`` at ``stop_time``."""
+    return {"description": f"{name}: timed inputs exported by agc-cosim",
+            "events": [{"time": t, "model": inst, "variable": var, "action": "override",
+                        "value": value} for t, inst, var, value in event_steps(events, step_size)],
+            "end": float(stop_time)}
+
+
+def ecos_scenario(events, step_size: float, name: str = "") -> ET.Element:
+    """ecos' ``<ecos:Scenario>`` of ``events``; ``eps`` a quarter step, since ecos fires an
+    action when the time it has summed step by step is within ``eps`` of the action's."""
+    root = ET.Element(_q("ecos:Scenario"), name=name or "scenario", eps=_number(step_size / 4))
+    by_time: dict[float, list] = {}
+    for t, inst, var, value in event_steps(events, step_size):
+        by_time.setdefault(t, []).append((inst, var, value))
+    for t, changes in by_time.items():
+        action = ET.SubElement(root, _q("ecos:action"), t=_number(t))
+        for inst, var, value in changes:
+            variable = ET.SubElement(action, _q("ecos:variable"), id=f"{inst}::{var}")
+            ET.SubElement(variable, _q("ecos:real"), value=_number(value))
+    return root
+
+
+def _packed_fmu(data: bytes, description, values: dict) -> bytes:
+    """The FMU archive ``data`` with ``values`` ({name: value}) as its own start values: in
+    ``resources/start_values.json`` and as ``start`` in its ``modelDescription.xml``.
+
+    An FMU that does not read that file (not built on this project's FMU layer) is returned
+    as it is, with a warning: a host that applies no parameter set runs its own defaults.
+    """
+    source = zipfile.ZipFile(io.BytesIO(data))
+    names = source.namelist()
+    layer = next((n for n in names if n.endswith("fmu_common/slave.py")), None)
+    if layer is None or START_VALUES_FILE.encode() not in source.read(layer):
+        log.warning("%s cannot carry its own start values (%s): they are in the .ssv only, "
+                    "which ecos applies only with --parameterSet %s", description.modelName,
+                    ", ".join(values), PARAMETER_SET)
+        return data
+    xml = ET.fromstring(source.read("modelDescription.xml"))
+    for var in xml.iter("ScalarVariable"):
+        if var.get("name") in values:
+            for typed in var:
+                if typed.tag in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+                    typed.set("start", _number(values[var.get("name")]))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
+        for info in source.infolist():
+            if info.filename == "modelDescription.xml":
+                target.writestr(info, _to_bytes(xml))
+            elif info.filename != f"resources/{START_VALUES_FILE}":
+                target.writestr(info, source.read(info))
+        target.writestr(f"resources/{START_VALUES_FILE}",
+                        json.dumps({k: float(v) for k, v in values.items()}, indent=1))
+    return out.getvalue()
+
+
 def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3.0,
-                     step_size: float = 1e-3, inputs: dict | None = None):
+                     step_size: float = 1e-3, inputs: dict | None = None, events=()):
     """``(SystemStructure.ssd element, {resource path: bytes})`` of ``system``."""
     if not (math.isfinite(step_size) and step_size > 0):
         raise CosimError(f"step size {step_size!r} must be a positive finite number")
@@ -111,14 +203,23 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
     for comp in system.components.values():
         if not comp.path.is_file():
             raise CosimError(f"{comp.name}: FMU {comp.path} not found")
-        md = read_model_description(str(comp.path))
+        md = read_description(comp.path, comp.name)
         descriptions[comp.name] = md
         unit_defs = {u.name: u for u in md.unitDefinitions}
         variables = {v.name: v for v in md.modelVariables}
-        fmu_res = f"resources/{comp.path.name}"
-        if fmu_res in resources and resources[fmu_res] != comp.path.read_bytes():
+        own = {**comp.start_values, **extra.get(comp.name, {})}
+        for var_name in own:
+            if var_name not in variables:
+                raise CosimError(f"{comp.name} has no variable {var_name!r}")
+        data = comp.path.read_bytes()
+        packed = _packed_fmu(data, md, own) if own else data
+        # a copy carrying its instance's start values is that instance's own file
+        fmu_res = f"resources/{comp.name}-{comp.path.name}" if packed is not data \
+            else f"resources/{comp.path.name}"
+        data = packed
+        if fmu_res in resources and resources[fmu_res] != data:
             raise CosimError(f"two different FMUs named {comp.path.name}")
-        resources[fmu_res] = comp.path.read_bytes()
+        resources[fmu_res] = data
         el = ET.SubElement(elements, _q("ssd:Component"), name=comp.name, source=fmu_res,
                            type="application/x-fmu-sharedlibrary")
         connectors = ET.SubElement(el, _q("ssd:Connectors"))
@@ -132,12 +233,9 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
                 if var.unit:
                     real.set("unit", var.unit)
                     all_units[var.unit] = unit_defs.get(var.unit)
-        values = _start_values(md, {**comp.start_values, **extra.get(comp.name, {})})
-        for var_name in values:
-            if var_name not in variables:
-                raise CosimError(f"{comp.name} has no variable {var_name!r}")
+        values = _start_values(md, own)
         ssv_res = f"resources/{comp.name}.ssv"
-        ssv = parameter_set(f"{comp.name}-parameters", values, variables, unit_defs)
+        ssv = parameter_set(PARAMETER_SET, values, variables, unit_defs)
         resources[ssv_res] = _to_bytes(ssv)
         bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
         ET.SubElement(bindings, _q("ssd:ParameterBinding"), source=ssv_res,
@@ -160,6 +258,10 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
     osp = ET.SubElement(annotations, _q("ssc:Annotation"), type="com.opensimulationplatform")
     algorithm = ET.SubElement(osp, _q("osp:Algorithm"))
     ET.SubElement(algorithm, _q("osp:FixedStepAlgorithm"), baseStepSize=_number(step_size))
+    if events:
+        scenario = ET.SubElement(annotations, _q("ssc:Annotation"),
+                                 type="com.github.ecos-platform.scenario")
+        scenario.append(ecos_scenario(events, step_size, name))
     return root, resources
 
 
@@ -169,20 +271,60 @@ def _to_bytes(element: ET.Element) -> bytes:
     return ('<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n").encode("utf-8")
 
 
+def scenario_path(path) -> Path:
+    """Where :func:`export_ssp` writes the OSP scenario of the archive ``path``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}-scenario.json")
+
+
 def export_ssp(system: System, path, name: str = "AgcLoop", stop_time: float = 3.0,
-               step_size: float = 1e-3, inputs: dict | None = None) -> Path:
+               step_size: float = 1e-3, inputs: dict | None = None, events=()) -> Path:
     """Write ``system`` as the SSP archive ``path``; the path.
 
-    ``inputs`` ({"controller.x_ref": value}) adds start values of inputs to the parameter files.
+    ``inputs`` ({"controller.x_ref": value}) adds start values of inputs; ``events`` (scenario
+    :class:`~orchestrator.scenario.Event` or ``(time, "instance.input", value)``) are written
+    for the hosts as the module says, the OSP file at :func:`scenario_path`.
     """
-    root, resources = system_structure(system, name, stop_time, step_size, inputs)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.writestr("SystemStructure.ssd", _to_bytes(root))
-        for name_, data in resources.items():
-            archive.writestr(name_, data)
+    if path.is_dir():
+        raise CosimError(f"{path} is a folder; name the .ssp file to write")
+    root, resources = system_structure(system, name, stop_time, step_size, inputs, events)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("SystemStructure.ssd", _to_bytes(root))
+            for name_, data in resources.items():
+                archive.writestr(name_, data)
+        if events:
+            scenario_path(path).write_text(json.dumps(
+                osp_scenario(events, step_size, stop_time, name), indent=2) + "\n")
+    except OSError as error:
+        raise CosimError(f"cannot write {path}: {error.strerror or error}") from error
     return path
+
+
+def coupling_warning(system: System, scenario, step_size: float, coupling: str,
+                     stop_time: float | None = None) -> str | None:
+    """A warning when the exported loop, run once in the project's master with the host's
+    ``coupling``, oscillates (:func:`orchestrator.metrics.limit_cycle`): e.g. the traditional
+    backstepping controller in a Jacobi master. Probed with ``scenario``, or the 0.5 mm
+    step-up when there is none (a loop at rest shows nothing)."""
+    from orchestrator import metrics, scenario as scenarios
+
+    probe = scenario or scenarios.load("step-up")
+    try:
+        result = probe.run(system, step_size=step_size, stop_time=stop_time, coupling=coupling,
+                           progress=False)
+    except CosimError as error:
+        return f"the exported loop fails in the project's {coupling} master: " \
+               f"{str(error).splitlines()[0]}"
+    loads = probe.event_times("plant.F_load")
+    m = metrics.from_result(result, t_load=loads[0] if loads else None)
+    if not m["limit_cycle"]:
+        return None
+    return (f"this loop oscillates with {coupling} coupling (the project's master, "
+            f"{probe.name}: limit cycle, peak abs e {m['peak_abs_e_m'] * 1e6:.4g} um); "
+            "a host with that coupling will show the same")
 
 
 def validate(path) -> list[str]:

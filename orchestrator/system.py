@@ -274,6 +274,7 @@ class _Plan:
         self.functions = [(*self.index[q], f) for q, f in functions.items()]
 
     def initialise(self, t0, stop_time):
+        errors_before = {name: fmu.errors_logged for name, fmu in self.fmus.items()}
         for name in self.order:
             fmu = self.fmus[name]
             for var, value in self.system.components[name].start_values.items():
@@ -291,6 +292,11 @@ class _Plan:
                     s_inst, s_var = split_name(source)
                     fmu.set(t_var, self.fmus[s_inst].get(s_var))
             fmu.exit_initialization()
+        for name in self.order:  # a refused start value is only logged by the FMU (fmi2SetReal
+            fmu = self.fmus[name]  # cannot fail in pythonfmu): stop here, not steps later
+            if fmu.errors_logged > errors_before[name]:
+                raise CosimError(f"{name}: the FMU refused its start values or initialisation; "
+                                 f"last log messages:\n{fmu.log_tail()}")
 
     def loop(self, jacobi: bool, progress: bool) -> np.ndarray:
         n, h, t0, width = self.n, self.h, self.t0, len(self.columns)

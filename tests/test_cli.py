@@ -109,7 +109,7 @@ def test_export_ssp_builds_dist_when_missing(capsys, tmp_path, monkeypatch):
     with zipfile.ZipFile(tmp_path / "loop.ssp") as z:
         plant_ssv = z.read("resources/plant.ssv").decode()
         assert 'name="x_start"' in plant_ssv and 'name="F_c"' in plant_ssv
-        assert "resources/PidController.fmu" in z.namelist()
+        assert "resources/controller-PidController.fmu" in z.namelist()
 
 
 def test_build(capsys, tmp_path):

@@ -47,7 +47,7 @@ def test_a_scenario_file_by_path(tmp_path):
 
 @pytest.mark.parametrize("data, message", [
     ({"stop_time": 1.0, "stoptime": 2.0}, "unknown keys stoptime"),
-    ({"description": "no stop time"}, "malformed"),
+    ({"description": "no stop time"}, "stop_time is missing"),
     ({"stop_time": 1.0, "events": [{"time": "soon", "variable": "a.b", "value": 1}]},
      "not a number"),
     ({"stop_time": 1.0, "inputs": {"x_ref": 0.0}}, "INSTANCE.VARIABLE"),

@@ -1,4 +1,6 @@
 """orchestrator.ssp: the exported archive is valid SSP 1.0 and says what the system is."""
+import io
+import json
 import zipfile
 from xml.etree import ElementTree as ET
 
@@ -42,11 +44,23 @@ def test_archive_validates_against_the_ssp_1_0_schemas(archive):
     assert {c.name for c in system.system.elements} == {"plant", "controller"}
 
 
-def test_archive_holds_both_fmus_unchanged(archive):
+def test_archive_holds_each_fmu_with_its_start_values(archive):
+    """The plant (this project's FMU layer) carries its start values as its own, so a host
+    applying no parameter set runs them; the stand-in (plain pythonfmu) is kept unchanged."""
     path, system = archive
     with zipfile.ZipFile(path) as z:
-        for comp in system.components.values():
-            assert z.read(f"resources/{comp.path.name}") == comp.path.read_bytes()
+        plant = system.components["plant"].path
+        packed = zipfile.ZipFile(io.BytesIO(z.read(f"resources/plant-{plant.name}")))
+        assert json.loads(packed.read(f"resources/{ssp.START_VALUES_FILE}")) == {"F_c": 3250.0}
+        md = ET.fromstring(packed.read("modelDescription.xml"))
+        start = {v.get("name"): v[0].get("start") for v in md.iter("ScalarVariable")}
+        assert float(start["F_c"]) == 3250.0 and float(start["F_s"]) == 3500.0
+        original = zipfile.ZipFile(plant)
+        for name in original.namelist():
+            if name != "modelDescription.xml":
+                assert packed.read(name) == original.read(name), name
+        controller = system.components["controller"].path
+        assert z.read(f"resources/{controller.name}") == controller.read_bytes()
 
 
 def test_connections_connectors_and_units(archive):
