@@ -303,13 +303,37 @@ def _load_plugins():
                 raise
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("agc-cosim")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "(not installed)"
+
+
+#: libraries whose debug output is noise to a user of -vv: kept at warnings
+QUIET_LOGGERS = ("matplotlib", "PIL", "fsspec", "asyncio", "distributed", "tornado", "bokeh")
+
+
+def configure_logging(verbose: int) -> None:
+    """-v: info, -vv: debug for the project (``agc-cosim``, ``orchestrator.*``) and the FMUs
+    (``fmu.<instance>``); third-party libraries stay at warnings."""
+    level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    logging.basicConfig(level=level, format="%(name)s: %(levelname)s: %(message)s")
+    for name in QUIET_LOGGERS:
+        logging.getLogger(name).setLevel(max(level, logging.WARNING))
+
+
 def make_parser() -> argparse.ArgumentParser:
     _load_plugins()
     parser = argparse.ArgumentParser(
         prog="agc-cosim", description="Co-simulation of the pump-controlled AGC cylinder and its "
         "position controllers (FMI 2.0 Co-Simulation FMUs, fmpy master).")
     parser.add_argument("-v", "--verbose", action="count", default=0,
-                        help="log more (-v: info, -vv: FMU debug messages)")
+                        help="log more (-v: info, -vv: debug, with every FMU message and call "
+                             "of the master, the fmu.<instance> loggers)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for cmd in COMMANDS.values():
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
@@ -322,8 +346,7 @@ def make_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
-    level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
-    logging.basicConfig(level=level, format="%(name)s: %(levelname)s: %(message)s")
+    configure_logging(args.verbose)
     try:
         return int(args.handler(args) or 0)
     except CosimError as error:

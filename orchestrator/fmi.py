@@ -153,6 +153,8 @@ class Fmu:
             self.close()
             raise CosimError(f"{name}: cannot instantiate {self.path.name}: {error}") from error
         self.component = self._slave.component
+        self.logger.debug("instantiated %s (%s, guid %s)", self.path.name,
+                          self.description.modelName, self.description.guid)
         # pythonfmu 0.7.0 delivers messages logged in the slave's __init__ only at the next call,
         # and its fmi2FreeInstance crashes on messages still queued: flush them now.
         empty = (ctypes.c_double * 1)()
@@ -193,6 +195,7 @@ class Fmu:
         """Set one variable by name, with the call of its type (Real, Integer, Boolean, String)."""
         var = self.variable(name)
         s = self._slave
+        self.logger.debug("set %s = %r", name, value)
         try:
             if var.type == "Real":
                 value = float(value)
@@ -232,6 +235,8 @@ class Fmu:
     # ---- calling sequence ---------------------------------------------------------------
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         """``fmi2SetupExperiment`` then ``fmi2EnterInitializationMode``."""
+        self.logger.debug("fmi2SetupExperiment(start %r, stop %r), fmi2EnterInitializationMode",
+                          start_time, stop_time)
         try:
             self._slave.setupExperiment(startTime=start_time, stopTime=stop_time)
             self._slave.enterInitializationMode()
@@ -239,6 +244,7 @@ class Fmu:
             raise self._fail("initialisation", error) from error
 
     def exit_initialization(self) -> None:
+        self.logger.debug("fmi2ExitInitializationMode")
         try:
             self._slave.exitInitializationMode()
         except Exception as error:
@@ -262,6 +268,7 @@ class Fmu:
                           f"last log messages:\n{self.log_tail()}")
 
     def terminate(self) -> None:
+        self.logger.debug("fmi2Terminate")
         try:
             self._slave.terminate()
         except Exception as error:

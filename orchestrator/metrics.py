@@ -33,6 +33,8 @@ def settle_time(t, e, tol: float = TOLERANCE) -> float:
     """The time after which ``|e| < tol`` for good: the first sample of the final run of samples
     below ``tol``; ``t[0]`` if every sample is, ``inf`` if the last one is not."""
     t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
+    if t.size == 0:  # nothing before a load step at t = 0
+        return math.nan
     outside = np.flatnonzero(~(np.abs(e) < tol))  # NaN counts as outside
     if outside.size == 0:
         return float(t[0])
@@ -43,14 +45,16 @@ def settle_time(t, e, tol: float = TOLERANCE) -> float:
 def abs_at(t, e, when: float) -> float:
     """``|e|`` at time ``when``, linearly interpolated; NaN outside the recorded span."""
     t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
-    if not t[0] - 1e-12 <= when <= t[-1] + 1e-12:
+    if t.size == 0 or not t[0] - 1e-12 <= when <= t[-1] + 1e-12:
         return math.nan
     return float(abs(np.interp(when, t, e)))
 
 
 def iae(t, e) -> float:
-    """Integral of ``|e|`` over ``t`` (trapezoidal rule), m.s."""
+    """Integral of ``|e|`` over ``t`` (trapezoidal rule), m.s; NaN for no samples."""
     t, e = np.asarray(t, dtype=float), np.abs(np.asarray(e, dtype=float))
+    if t.size == 0:
+        return math.nan
     return float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)))
 
 

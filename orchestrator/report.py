@@ -27,9 +27,18 @@ from orchestrator import build as builder
 from orchestrator.cli import command, ensure_fmus, gain_set
 
 from orchestrator.report_cases import (
-    CHATTER_MAX, CHATTER_SPAN, CHATTER_WINDOW, LC_CHANGES, LC_V_PP, LC_WINDOW, LOAD_PEAK,
+    CHATTER_MAX, CHATTER_SPAN, CHATTER_WINDOW, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC,
+    LC_V_PP, LC_WINDOW, LOAD_PEAK,
     LOAD_RECOVERY, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY, TOL, Case, Config, fmt_mv, fmt_s,
     fmt_um, passes, plan, run_all, yes)
+
+
+def cite(relative: str) -> str:
+    """``relative`` (a file of this repository, from its top folder) in backquotes; a
+    ValueError when there is no such file, so the report never cites what is not there."""
+    if not (builder.ROOT / relative).is_file():
+        raise ValueError(f"the report cites {relative}, which is not in the repository")
+    return f"`{relative}`"
 
 
 def table(header, rows) -> list[str]:
@@ -283,7 +292,7 @@ def account(rep: Report, nominal: dict) -> list[str]:
         g = pid.GAIN_SETS["default"]
         text = (f"- **The paper's PID is a straw man.** The paper gives no PID gains; ours "
                 f"(Kp = {g['Kp']:g} V/m, Ki = {g['Ki']:g} V/(m.s), Kd = {g['Kd']:g}, tuned on the "
-                f"sampled loop, fmu_controller/pid.py) peaks at {fmt_um(mu['peak_abs_e_m'])} um "
+                f"sampled loop, {cite('fmu_controller/pid.py')}) peaks at {fmt_um(mu['peak_abs_e_m'])} um "
                 + (f"(step-up) and {fmt_um(md['peak_abs_e_m'])} um (step-down) " if md else "")
                 + f"and is {fmt_um(mu['abs_e_at_3s_m'])} um off at 3 s, against the paper's "
                   f"{' / '.join(map(fmt_um, PAPER['pid']['peak']))} um and "
@@ -312,8 +321,9 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    " um) is a simulation with "
                    "exact, noise-free sensors and a 4th-order prefiltered reference that the "
                    "controller differentiates exactly; the paper's are from a test rig. The "
-                   "default gain set also adds what the paper lacks (CONTROL-NOTES.md): a load "
-                   "estimate, dead-band learning from the measured flow, kappa = "
+                   "default gain set also adds what the paper lacks (derived in "
+                   f"{cite('fmu_controller/adaptive.py')}): a load estimate, dead-band "
+                   "learning from the measured flow, kappa = "
                    f"{gain_set('adaptive', 'default')['kappa']:g}.")
     if ml is not None:
         from orchestrator import scenario as scenarios
@@ -370,10 +380,13 @@ def _method() -> list[str]:
             f"last {CHATTER_SPAN:g} s of the run, with the reference at rest (load-step: before "
             f"the load, and from {LOAD_RECOVERY:g} s after it to the end); below {fmt_mv(CHATTER_MAX)} mV (2 % of the "
             "dead band) the command is smooth.",
-            f"- limit cycle: in the last {LC_WINDOW:g} s, v swings by more than "
-            f"{fmt_mv(LC_V_PP)} mV peak to peak with at least {LC_CHANGES} sign changes of "
-            "v - mean(v) in each half of that window, or abs(e) leaves the 1 um band at least "
-            "twice (a steady offset leaves it once).",
+            f"- limit cycle: in the last {LC_WINDOW:g} s (at least {LC_MIN_SAMPLES} samples, "
+            "with the reference at rest), e swings by more than 2 um or v by more than "
+            f"{fmt_mv(LC_V_PP)} mV peak to peak, with at least {LC_CHANGES} sign changes about "
+            "the mean, not decaying (the second half swings at least half as much as the "
+            f"first) and periodic (normalised autocorrelation above {LC_PERIODIC:g} at some "
+            "lag, which noise does not reach); a steady offset is not a cycle "
+            "(orchestrator.metrics.limit_cycle).",
             "- model error: the plant alone changed (`--set plant.NAME=...`), the controller keeps "
             "the nominal values. Each group alone at both extremes (friction = sigma0, sigma1, "
             "sigma2, F_c, F_s x1.3 / x0.7; break points b_r, b_l x1.3 / x0.7; slopes m_r, m_l "

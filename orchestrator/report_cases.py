@@ -32,6 +32,7 @@ CHATTER_MAX = 5e-3                 # V RMS of v minus its 20 ms moving average
 chatter_rms, limit_cycle = metrics.chatter_rms, metrics.limit_cycle
 CHATTER_WINDOW, CHATTER_SPAN = metrics.CHATTER_WINDOW, metrics.CHATTER_SPAN
 LC_WINDOW, LC_V_PP, LC_CHANGES = metrics.LC_WINDOW, metrics.LC_V_PP, metrics.LC_CHANGES
+LC_MIN_SAMPLES, LC_PERIODIC = metrics.LC_MIN_SAMPLES, metrics.LC_PERIODIC
 #: the paper's Section 4 (an experimental rig): peak |e| up/down [m]; settled (|e| < 1 um)
 #: from [s] or the steady deviation (time [s], |e| [m])
 PAPER = {"adaptive": dict(peak=(0.02e-3, 0.01e-3), settle=(2.0, 2.2)),

@@ -340,7 +340,8 @@ def campaign(scenario: str, controller: str, samples: int, *, seed: int | None =
                 fixed=job.fixed, step=step, stop_time=stop_time, coupling=coupling,
                 interrupted=interrupted, wall_s=wall, settle_by_s=SETTLE_BY)
     summary = sweep_report.summarise(rows, [r.name for r in ranges], metric_names(job), info)
-    sweep_report.write(summary, rows, [r.name for r in ranges], out, plots)
+    summary["figures"] = [p.name for p in sweep_report.write(summary, rows,
+                                                             [r.name for r in ranges], out, plots)]
     if interrupted:
         raise KeyboardInterrupt
     return summary
@@ -361,7 +362,11 @@ def _sweep(args):
         print(f"agc-cosim: interrupted; finished samples are in {out}/", file=sys.stderr)
         return 130
     print(sweep_report.headline(summary))
-    print(f"wrote {out}/: samples.csv, summary.md, summary.json, plots", file=sys.stderr)
+    tables = ["samples.csv"] + (["samples.parquet"] if (out / "samples.parquet").is_file() else [])
+    figures = summary.get("figures", [])
+    print(f"wrote {out}/: {', '.join(tables)}, summary.md, summary.json"
+          + (f", {len(figures)} figures ({', '.join(figures)})" if figures else ", no figures"),
+          file=sys.stderr)
 
 
 @_sweep.configure

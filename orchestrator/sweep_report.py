@@ -248,10 +248,12 @@ def plot(rows: list[dict], parameters, metrics, out: Path) -> list[Path]:
     return paths
 
 
-def write(summary: dict, rows, parameters, out: Path, plots: bool = True) -> None:
+def write(summary: dict, rows, parameters, out: Path, plots: bool = True) -> list[Path]:
+    """Write summary.json, summary.md and (with ``plots``) the figures; the figures written."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(_json_value(summary), indent=2) + "\n")
     (out / "summary.md").write_text(to_markdown(summary))
     if plots:
-        plot(rows, parameters, list(summary["percentiles"]) + ["limit_cycle"], out)
+        return plot(rows, parameters, list(summary["percentiles"]) + ["limit_cycle"], out)
+    return []

@@ -144,3 +144,19 @@ def test_figures_exist_and_are_png(quick):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", link
         height, width = matplotlib.image.imread(path).shape[:2]
         assert height > 200 and width > 200
+
+
+def test_every_file_the_report_cites_exists(quick):
+    """Regression (issue 13): the report cited CONTROL-NOTES.md, which is not in the
+    repository. Every file name it mentions must be a file of the repository (or one it wrote,
+    such as its figures)."""
+    from conftest import ROOT
+
+    out, md = quick
+    cited = set(re.findall(r"[A-Za-z0-9_][A-Za-z0-9_./-]*\.(?:py|md|csv|json|png|ssp)\b", md))
+    assert cited, "the report names no file at all: the pattern is wrong"
+    missing = [c for c in sorted(cited) if not (ROOT / c).is_file() and not (out / c).is_file()]
+    assert missing == []
+    with pytest.raises(ValueError, match="not in the repository"):
+        from orchestrator.report import cite
+        cite("CONTROL-NOTES.md")
