@@ -86,16 +86,18 @@ def _at_rest_from(t, x_d, tol: float) -> float:
 
 
 def _periodicity(r) -> float:
-    """The largest normalised autocorrelation of ``r`` at a lag of 2 samples to half its
-    length: near 1 for a periodic signal (a relay swinging every sample has it at lag 2), near
-    0 for noise. 0 when there are too few samples or nothing varies."""
+    """How periodic ``r`` is: the largest normalised autocorrelation at a lag beyond its first
+    sign change (up to half the length). A periodic signal decorrelates, then comes back near 1
+    at its period (a relay swinging every sample: -1 at lag 1, +1 at lag 2); noise, filtered
+    or not, decays and stays near 0. 0 when too short or constant."""
     r = r - np.mean(r)
     n = len(r)
     energy = float(np.dot(r, r))
     if n < 4 or energy == 0.0:
         return 0.0
-    lags = range(2, n // 2 + 1)
-    return max(float(np.dot(r[:-k], r[k:])) / energy * n / (n - k) for k in lags)
+    acf = [float(np.dot(r[:-k], r[k:])) / energy * n / (n - k) for k in range(1, n // 2 + 1)]
+    first_negative = next((i for i, a in enumerate(acf) if a < 0.0), None)
+    return max(acf[first_negative:]) if first_negative is not None else 0.0
 
 
 def _sustained_swing(r, floor: float, changes: int) -> tuple[bool, float, int]:
@@ -119,11 +121,11 @@ def limit_cycle(t, e, v, t_from: float, x_d=None, v_pp: float = LC_V_PP,
                 tol: float = TOLERANCE, changes: int = LC_CHANGES) -> dict:
     """Whether the loop oscillates by itself: one score, for any communication step.
 
-    Judged over the samples from ``t_from`` on where the reference ``x_d`` is at rest (its
-    final value to within ``tol``), extended back to :data:`LC_MIN_SAMPLES` samples when the
-    step is long (a 0.3 s step leaves only two samples in the last 0.5 s) but never into the
-    reference's motion: an error that follows a moving set-point (a step still being shaped, a
-    sine) is the forced response, not a limit cycle, and is not scored as one. There, a limit
+    Judged over the samples from ``t_from`` on (at least the last :data:`LC_MIN_SAMPLES`: a
+    0.3 s step leaves two samples in the last 0.5 s) where the reference ``x_d`` is at rest
+    (at its final value to within ``tol``), and only when it rests over at least half of that
+    window: an error that follows a moving set-point (a step still being shaped, a sine) is
+    the forced response, not a limit cycle, and is not scored as one. There, a limit
     cycle is the error ``e`` swinging by more than ``2 tol`` or the command ``v`` by more than
     ``v_pp``, with at least ``changes`` sign changes about the mean, not decaying (the second
     half swings at least half as much as the first) and periodic (normalised autocorrelation
@@ -133,17 +135,20 @@ def limit_cycle(t, e, v, t_from: float, x_d=None, v_pp: float = LC_V_PP,
     Returns ``dict(cycle, judged, t_from, samples, e_pp, v_pp, v_flips, periodicity)``.
     """
     t, e, v = (np.asarray(a, float) for a in (t, e, v))
-    rest = _at_rest_from(t, np.asarray(x_d, float), tol) if x_d is not None and len(t) \
-        else (float(t[0]) if len(t) else 0.0)
-    start = max(t_from, rest)
-    keep = np.flatnonzero(t >= start - 1e-12)
-    if len(keep) < LC_MIN_SAMPLES:   # a long step: the last LC_MIN_SAMPLES samples at rest
-        first = max(0, len(t) - LC_MIN_SAMPLES)
-        keep = np.flatnonzero((np.arange(len(t)) >= first) & (t >= rest - 1e-12))
-    out = dict(cycle=False, judged=len(keep) >= 4, t_from=float(t[keep[0]]) if len(keep)
+    if len(t) < 4:
+        return dict(cycle=False, judged=False, t_from=math.nan, samples=int(len(t)),
+                    e_pp=math.nan, v_pp=math.nan, v_flips=0, periodicity=0.0)
+    rest = _at_rest_from(t, np.asarray(x_d, float), tol) if x_d is not None else float(t[0])
+    start = t_from   # the nominal window, LC_MIN_SAMPLES samples at least
+    if np.count_nonzero(t >= t_from - 1e-12) < LC_MIN_SAMPLES:
+        start = float(t[max(0, len(t) - LC_MIN_SAMPLES)])
+    keep = np.flatnonzero(t >= max(start, rest) - 1e-12)
+    # judged only when the reference rests over most of that window (a sine's crest does not)
+    judged = len(keep) >= 4 and t[-1] - t[keep[0]] >= 0.5 * (t[-1] - start)
+    out = dict(cycle=False, judged=bool(judged), t_from=float(t[keep[0]]) if len(keep)
                else math.nan, samples=int(len(keep)), e_pp=math.nan, v_pp=math.nan, v_flips=0,
                periodicity=0.0)
-    if not out["judged"]:
+    if not judged:
         return out
     e_w, v_w = e[keep], v[keep]
     e_cycle, out["e_pp"], e_flips = _sustained_swing(e_w, 2 * tol, changes)

@@ -61,19 +61,66 @@ def test_limit_cycle_on_constructed_signals():
     assert metrics.limit_cycle(T, hunting, relay, t_from)["cycle"]
     # the same swing in v alone (e inside 1 um) is still a limit cycle
     assert metrics.limit_cycle(T, 0.1 * hunting, relay, t_from)["cycle"]
-    # a steady offset (backstepping stuck in the dead band) leaves the band once: no cycle
+    # a steady offset (backstepping stuck in the dead band): no swing, no cycle
     assert not metrics.limit_cycle(T, np.full(T.size, 93e-6), np.full(T.size, 0.2), t_from)["cycle"]
     # a transient that dies out in the first half of the window
     decaying = 0.3 + 0.4 * np.sin(2 * np.pi * 25 * T) * np.exp(-40 * (T - t_from).clip(0))
     lc = metrics.limit_cycle(T, np.zeros(T.size), decaying, t_from)
     assert lc["v_pp"] > metrics.LC_V_PP and not lc["cycle"]
-    # small noise changes sign often but swings by a few mV
-    rng = np.random.default_rng(0)
-    noise = 0.2 + 1e-3 * rng.standard_normal(T.size)
-    assert not metrics.limit_cycle(T, np.zeros(T.size), noise, t_from)["cycle"]
-    # e leaving the band repeatedly with a smooth command
+    # e hunting by 2 um at 5 Hz with a smooth command and the reference at rest
     assert metrics.limit_cycle(T, 2e-6 * np.sin(2 * np.pi * 5 * T), np.full(T.size, 0.2),
-                              t_from)["e_excursions"] >= 2
+                               t_from, x_d=np.full(T.size, 5e-4))["cycle"]
+
+
+def test_noise_is_not_a_limit_cycle():
+    """Regression (issue 13): sensor noise through a stable loop swings v by far more than
+    LC_V_PP and changes its sign every few samples, but repeats nothing."""
+    rng = np.random.default_rng(0)
+    t_from = T[-1] - 0.5
+    for sigma in (1e-3, 0.1, 1.0):            # V: from a few mV to a volt of noise
+        noise = 0.2 + sigma * rng.standard_normal(T.size)
+        lc = metrics.limit_cycle(T, 0.3e-6 * rng.standard_normal(T.size), noise, t_from)
+        assert not lc["cycle"], (sigma, lc)
+    # filtered noise (what a loop passes on) is no more periodic
+    smooth = np.convolve(rng.standard_normal(T.size + 19), np.ones(20) / 20, mode="valid")
+    lc = metrics.limit_cycle(T, np.zeros(T.size), 0.2 + smooth, t_from)
+    assert lc["v_pp"] > metrics.LC_V_PP and not lc["cycle"]
+
+
+def test_a_moving_reference_is_not_scored_as_a_limit_cycle():
+    """Regression (issue 13): an error that follows a sine set-point, or a step still being
+    shaped, is the forced response; the old score called it a limit cycle."""
+    x_d = 0.25e-3 * (1 - np.cos(2 * np.pi * 0.5 * T))
+    e = 5e-6 * np.sin(2 * np.pi * 0.5 * T + 0.3) + 1e-6 * np.sin(2 * np.pi * 1.5 * T)
+    v = 3.0 * np.sin(2 * np.pi * 0.5 * T + 1.0)
+    lc = metrics.limit_cycle(T, e, v, T[-1] - 0.5, x_d=x_d)
+    assert not lc["cycle"] and not lc["judged"]
+    # once the reference rests, the window is judged: a 10 Hz hunting of the loop is a cycle
+    at_rest = np.where(T < 2.0, x_d, x_d[T < 2.0][-1])
+    hunting = 3e-6 * np.sin(2 * np.pi * 10 * T)
+    lc = metrics.limit_cycle(T, hunting, v, T[-1] - 0.5, x_d=at_rest)
+    assert lc["judged"] and lc["cycle"]
+
+
+def test_a_long_communication_step_is_judged_on_enough_samples():
+    """Regression (issue 13): at a 0.3 s step the last 0.5 s hold two samples; the bang-bang
+    loop (+-10 V, e from -0.3 to 2.2 mm) must still score as a limit cycle."""
+    t = np.linspace(0.0, 3.0, 11)
+    e = np.array([0, -0.176, 2.021, -0.355, 2.081, -0.231, 2.214, -0.096, 1.51, -0.8, 1.645]) * 1e-3
+    v = np.array([0, 0, 10, -10, 10, -10, 10, -10, 6.7, -10, 10.0])
+    x_d = np.array([0, 0.176, 0.424, 0.489, 0.499, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]) * 1e-3
+    lc = metrics.limit_cycle(t, e, v, t[-1] - metrics.LC_WINDOW, x_d=x_d)
+    assert lc["cycle"] and lc["samples"] >= metrics.LC_MIN_SAMPLES - 1
+    assert metrics.closed_loop(t, x_d + e, x_d, v)["limit_cycle"]
+
+
+def test_empty_windows_give_nan_not_an_error():
+    """Regression (issue 13): an F_load event at t = 0 leaves nothing before the load:
+    settle_time raised IndexError."""
+    assert math.isnan(metrics.settle_time([], []))
+    m = metrics.closed_loop(T, np.zeros(T.size), np.zeros(T.size), np.zeros(T.size), t_load=0.0)
+    assert math.isnan(m["peak_abs_e_m"]) and math.isnan(m["settle_time_s"])
+    assert m["load_peak_abs_e_m"] == 0.0
 
 
 def test_load_response():
