@@ -159,3 +159,43 @@ def test_two_loops_in_one_execution_are_independent(fmu_dir):
     assert alone[0] != alone[1]  # the loops really differ
     for slave, expected in zip(slaves, alone):
         assert together.values(slave, PLANT_STATE) == expected
+
+
+def test_libcosim_runs_the_exported_scenario(fmu_dir, tmp_path):
+    """Regression (issue 13): export-ssp dropped a scenario's events, so the loop in the .ssp
+    never left x = 0. The OSP scenario file written next to the archive (events at t = 0 and
+    during the run, ``end`` at the stop time) makes libcosim run the project's Jacobi loop."""
+    from libcosimpy.CosimManipulator import CosimManipulator
+
+    from orchestrator import scenario as scenarios, ssp
+
+    scenario = scenarios.load("load-step")
+    system = agc_system_for(fmu_dir)
+    path = ssp.export_ssp(scenario.configured(system), tmp_path / "loop.ssp",
+                          stop_time=scenario.stop_time, step_size=scenario.step_size,
+                          inputs=scenario.inputs, events=scenario.events)
+    execution = libcosim.CosimExecution.from_ssp_file(str(path))
+    manager = CosimManipulator.create_scenario_manager()
+    assert execution.add_manipulator(manager)
+    assert execution.load_scenario(manager, str(ssp.scenario_path(path)))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    assert execution.simulate_until(int(round(scenario.stop_time * NS)))
+    vr = refs(system.components["plant"].path)
+    final = dict(zip(PLANT_STATE, observer.last_real_values(index["plant"],
+                                                            [vr[n] for n in PLANT_STATE])))
+    ours = scenario.run(system, coupling="jacobi", progress=False)
+    for n in PLANT_STATE:
+        scale = {"x": 1e-3, "xdot": 1e-3, "p_L": 1e6, "z": 1e-6}[n]
+        assert final[n] == pytest.approx(float(ours[f"plant.{n}"][-1]), rel=1e-9,
+                                         abs=1e-9 * scale), n
+    assert abs(final["x"] - 5e-4) < 5e-6   # it did leave x = 0 and carries the load
+
+
+def agc_system_for(fmu_dir):
+    from orchestrator.system import agc_system
+
+    return agc_system(require_fmu(fmu_dir, "AgcPlant"),
+                      require_fmu(fmu_dir, "AdaptiveBacksteppingController"),
+                      controller_start={"sample_delay": 1.0})

@@ -1,0 +1,154 @@
+"""Running the project's FMUs and ``.ssp`` archives in a non-Python host: ecos.
+
+The FMUs embed CPython (pythonfmu), so a host process needs the shared libpython preloaded and
+the interpreter with numpy and scipy first on ``PATH`` (docs/non-python-hosts.md). Without the
+preload the ecos binary dies of SIGSEGV (exit 139) with no message, so every launch here
+checks the environment first and turns a crash into one line that says what is missing.
+
+:func:`run_ecos` runs an archive through ecos' Python binding (ecospy) in a subprocess with
+that environment and a plain ``init`` (no parameter set named), and returns the final values.
+``python -m orchestrator.hosts SSP STOP STEP NAME...`` is that subprocess.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+from orchestrator.fmi import CosimError
+
+#: what ecos' native library needs from Debian (ecospy's wheel does not bundle it)
+DEBIAN_PACKAGES = ("libtbb12",)
+HELP = "see docs/non-python-hosts.md"
+
+
+def libpython() -> Path:
+    """The shared libpython of this interpreter; a CosimError when it has none."""
+    name = sysconfig.get_config_var("INSTSONAME") or ""
+    path = Path(sysconfig.get_config_var("LIBDIR") or "") / name
+    if ".so" not in name or not path.is_file():
+        raise CosimError(f"{sys.executable} has no shared libpython ({path}): a non-Python host "
+                         "cannot load these FMUs with it; use a Python built with "
+                         f"--enable-shared ({HELP})")
+    return path
+
+
+def host_environment(base: dict | None = None) -> dict:
+    """``base`` (default: this process's environment) with libpython preloaded and this
+    interpreter's ``bin`` folder first on ``PATH``."""
+    env = dict(os.environ if base is None else base)
+    preload = [p for p in env.get("LD_PRELOAD", "").split() if p]
+    lib = str(libpython())
+    if lib not in preload:
+        preload.insert(0, lib)
+    env["LD_PRELOAD"] = " ".join(preload)
+    bin_dir = str(Path(sys.executable).parent)
+    env["PATH"] = os.pathsep.join([bin_dir] + [p for p in env.get("PATH", "").split(os.pathsep)
+                                               if p and p != bin_dir])
+    return env
+
+
+def check_host_environment(env: dict) -> None:
+    """Refuse, with the reason, an environment in which a host would crash or fail to load."""
+    preload = env.get("LD_PRELOAD", "").split()
+    if not any("libpython" in Path(p).name and Path(p).is_file() for p in preload):
+        raise CosimError("LD_PRELOAD names no libpython: a non-Python host (ecos, cosim, a C "
+                         "program) then crashes with SIGSEGV (exit 139) and no message when "
+                         f"it loads these FMUs; preload {libpython()} ({HELP})")
+    first = shutil.which("python3", path=env.get("PATH", ""))
+    if first is None:
+        raise CosimError(f"no python3 on PATH: the FMUs' embedded interpreter would not find "
+                         f"numpy and scipy; put {Path(sys.executable).parent} first ({HELP})")
+
+
+def ecos_library_problem() -> str | None:
+    """Why ecospy cannot be used here (not installed, or its native library does not load),
+    or None."""
+    try:
+        import ecospy  # noqa: F401 - loads libecosc.so
+    except ImportError as error:
+        return f"ecospy is not installed ({error})"
+    except OSError as error:
+        return (f"ecos' native library does not load ({error}); on Debian install "
+                f"{' '.join(DEBIAN_PACKAGES)}")
+    return None
+
+
+def ecos_binary() -> Path:
+    """The ``ecos`` command-line binary of ecospy, executable (the wheel ships it without the
+    execute bit: a copy in the temporary folder gets it)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or not spec.submodule_search_locations:
+        raise CosimError("ecospy is not installed: pip install ecospy")
+    binary = Path(list(spec.submodule_search_locations)[0]) / "binaries" / "ecos"
+    if not binary.is_file():
+        raise CosimError(f"ecospy has no ecos binary at {binary}")
+    if os.access(binary, os.X_OK):
+        return binary
+    copy = Path(tempfile.gettempdir()) / f"agc-cosim-ecos-{binary.stat().st_size}"
+    if not copy.is_file():
+        shutil.copy(binary, copy)
+        copy.chmod(0o755)
+    return copy
+
+
+def explain_exit(returncode: int, what: str, stderr: str = "") -> CosimError:
+    """The error for a host process that ended with ``returncode``."""
+    if returncode in (-signal.SIGSEGV, 128 + signal.SIGSEGV):
+        return CosimError(f"{what} crashed (SIGSEGV, exit 139): is libpython preloaded "
+                          f"(LD_PRELOAD) and the venv's bin first on PATH? ({HELP})")
+    last = stderr.strip().splitlines()[-1] if stderr.strip() else "no message"
+    return CosimError(f"{what} failed with exit code {returncode}: {last}")
+
+
+def run_host(command: list, what: str, env: dict | None = None, check_env: bool = True,
+             timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run ``command`` (a host process) with :func:`host_environment`; its completed process.
+    The environment is checked first (``check_env``); a crash becomes a clear CosimError."""
+    env = host_environment() if env is None else env
+    if check_env:
+        check_host_environment(env)
+    done = subprocess.run([str(c) for c in command], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    if done.returncode != 0:
+        raise explain_exit(done.returncode, what, done.stderr)
+    return done
+
+
+def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = None) -> dict:
+    """Run the archive ``ssp`` in ecos (ecospy, plain ``init``) in a subprocess; the final
+    value of each ``"instance.variable"`` of ``names``, and ``"time"``."""
+    problem = ecos_library_problem()
+    if problem:
+        raise CosimError(problem)
+    done = run_host([sys.executable, "-m", "orchestrator.hosts", ssp, repr(float(stop_time)),
+                     repr(float(step_size)), *names], f"ecos on {ssp}", env)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _ecos_main(argv) -> int:
+    """In the host subprocess: run the archive, print the final values as one JSON line."""
+    from ecospy import EcosSimulation
+
+    path, stop_time, step_size, *names = argv
+    stop_time, step_size = float(stop_time), float(step_size)
+    sim = EcosSimulation(ssp_path=str(path), step_size=step_size)
+    sim.init()   # plain: no parameter set named
+    sim.step(round(stop_time / step_size))
+    values = {name: sim.get_real(name.replace(".", "::", 1)) for name in names}
+    values["time"] = sim.get_time()
+    sim.terminate()
+    print(json.dumps(values))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_ecos_main(sys.argv[1:]))
