@@ -89,8 +89,8 @@ def model_problems(model_identifier: str, values: dict) -> list[str]:
         return []
     if cls is None:
         return []
-    slave = cls(instance_name="check")
-    names = {spec.name for spec in cls.PARAMETERS}
+    slave = cls(instance_name="check")   # controllers list their parameters per instance
+    names = {spec.name for spec in slave.PARAMETERS}
     for name, value in values.items():
         if name in names:
             setattr(slave, name, float(value))
@@ -186,7 +186,7 @@ def loop_rate(model_identifier: str, values: dict) -> tuple[float, str] | None:
         return None
     if cls is None:
         return None
-    p = {spec.name: spec.start for spec in cls.PARAMETERS}
+    p = {spec.name: spec.start for spec in cls(instance_name="check").PARAMETERS}
     p.update(values)
     if all(k in p for k in ("k1", "k2", "k3")):
         name = max(("k1", "k2", "k3"), key=lambda k: p[k])

@@ -308,16 +308,17 @@ def coupling_warning(system: System, scenario, step_size: float, coupling: str,
     """A warning when the exported loop, run once in the project's master with the host's
     ``coupling``, oscillates (:func:`orchestrator.metrics.limit_cycle`): e.g. the traditional
     backstepping controller in a Jacobi master. Probed with ``scenario``, or the 0.5 mm
-    step-up when there is none (a loop at rest shows nothing)."""
+    step-up when there is none (a loop at rest shows nothing). A CosimError when the loop
+    does not run at all."""
     from orchestrator import metrics, scenario as scenarios
 
     probe = scenario or scenarios.load("step-up")
     try:
         result = probe.run(system, step_size=step_size, stop_time=stop_time, coupling=coupling,
                            progress=False)
-    except CosimError as error:
-        return f"the exported loop fails in the project's {coupling} master: " \
-               f"{str(error).splitlines()[0]}"
+    except CosimError as error:  # it would fail in the host too: nothing worth writing
+        raise CosimError(f"the loop fails in the project's {coupling} master, so it would in "
+                         f"the host: {str(error).splitlines()[0]}") from error
     loads = probe.event_times("plant.F_load")
     m = metrics.from_result(result, t_load=loads[0] if loads else None)
     if not m["limit_cycle"]:

@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -206,3 +207,181 @@ def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu
     assert cli.ensure_fmus(tmp_path / "dist", ["pid"]) == tmp_path / "dist"
     assert f"warning: {PLANT}.fmu in" in capsys.readouterr().err
     assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime == 1.0
+
+
+# ---- regressions of issue 13: one line and exit 2, never a traceback or a silent run -------
+def scenario_file(tmp_path, data, name="custom.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+LOAD_AT_ZERO = {"description": "a load from the start", "stop_time": 0.1, "step_size": 0.001,
+                "inputs": {"controller.x_ref": 0.0, "plant.F_load": 0.0},
+                "events": [{"time": 0.0, "variable": "plant.F_load", "value": 1e5}]}
+
+
+def test_a_load_event_at_t_0_is_scored(capsys, standin, tmp_path):
+    """It raised IndexError in settle_time (nothing before the load)."""
+    code, out, err = agc(capsys, "run", "--scenario", scenario_file(tmp_path, LOAD_AT_ZERO),
+                         "--controller", "pid", "--fmus", standin)
+    assert code == 0, err
+    header, _, row = out.splitlines()[:3]
+    cells = dict(zip(header.split("|"), row.split("|")))
+    assert cells[" peak abs e [um] "].strip() == "n/a"
+    assert float(cells[" load peak abs e [um] "]) > 0.0
+
+
+@pytest.mark.parametrize("command", ["run", "export-ssp"])
+@pytest.mark.parametrize("args, fragments", [
+    (["--set", "plant.x=1"], ["plant.x", "is a continuous output", "cannot be set"]),
+    (["--set", "plant.m_c=-1"], ["plant.m_c = -1 is outside its range [0, 1e+12]"]),
+    (["--set", "plant.m_c=0"], ["m_c = 0.0 must be > 0"]),
+    (["--set", "plant.F_s=1000"], ["F_s", "F_c"]),
+    (["--set", "plant.m_c=nan"], ["not finite"]),
+    (["--step", "0.0007"], ["does not divide"]),
+    (["--step", "0"], ["must be > 0"]),
+])
+def test_run_and_export_ssp_refuse_the_same_arguments(capsys, standin, tmp_path, command,
+                                                      args, fragments):
+    """One validation for both: export-ssp wrote plant.x = 1 into the .ssv, m_c = -1 for the
+    host to fail at, and a step that does not divide the run; run went on after the FMU only
+    logged plant.x = 1."""
+    output = ["--output", tmp_path / "x.ssp"] if command == "export-ssp" else []
+    code, _, err = agc(capsys, command, "--scenario", "step-up", "--controller", "pid",
+                       "--fmus", standin, *output, *args)
+    assert_one_line_error(code, err, *fragments)
+    assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "export-ssp"])
+def test_the_controllers_ranges(capsys, fmu_dir, tmp_path, command):
+    require_fmu(fmu_dir, "PidController")
+    output = ["--output", tmp_path / "x.ssp"] if command == "export-ssp" else []
+    code, _, err = agc(capsys, command, "--scenario", "step-up", "--controller", "pid",
+                       "--fmus", fmu_dir, "--set", "controller.Kp=-1", *output)
+    assert_one_line_error(code, err, "--set controller.Kp = -1 is outside its range [0, ")
+
+
+def test_export_ssp_refuses_a_loop_that_does_not_run(capsys, standin, tmp_path):
+    code, _, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", standin,
+                       "--set", "controller.Kp=-1", "--output", tmp_path / "x.ssp")
+    assert_one_line_error(code, err, "fails in the project's jacobi master")
+    assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("data, fragments", [
+    ([{"stop_time": 1.0}], ["top level must be a JSON object, not a list"]),
+    ({"stop_time": 1.0, "events": [{"time": -1.0, "variable": "controller.x_ref",
+                                    "value": 0.0}]}, ["t = -1 s lies outside the run [0, 1] s"]),
+    ({"stop_time": 1.0, "events": [{"time": 1.5, "variable": "controller.x_ref",
+                                    "value": 0.0}]}, ["t = 1.5 s lies outside"]),
+    ({"stop_time": 1.0, "events": [{"time": 0.5, "variable": "controller.x_refs",
+                                    "value": 0.0}]}, ["no variable 'x_refs'", "x_ref"]),
+    ({"stop_time": 1.0, "events": [{"time": 0.5, "variable": "plant.x", "value": 0.0}]},
+     ["plant.x is a output, not an input"]),
+    ({"stop_time": 1.0, "start_values": {"plant": {"xdot": 1.0}}}, ["xdot", "cannot be set"]),
+    ({"stop_time": 1.0, "start_values": {"pump": {"F_c": 1.0}}}, ["no component 'pump'"]),
+])
+@pytest.mark.parametrize("command", ["run", "export-ssp"])
+def test_bad_scenario_files(capsys, standin, tmp_path, data, fragments, command):
+    output = ["--output", tmp_path / "x.ssp"] if command == "export-ssp" else []
+    code, _, err = agc(capsys, command, "--scenario", scenario_file(tmp_path, data),
+                       "--controller", "pid", "--fmus", standin, *output)
+    assert_one_line_error(code, err, *fragments)
+
+
+def test_an_event_after_a_shorter_stop_time_is_refused(capsys, standin):
+    code, _, err = agc(capsys, "run", "--scenario", "load-step", "--controller", "pid",
+                       "--fmus", standin, "--stop-time", "1")
+    assert_one_line_error(code, err, "plant.F_load at t = 2.5 s lies outside the run [0, 1] s")
+
+
+def test_export_ssp_refuses_broken_fmus_and_a_folder(capsys, standin, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(standin, broken)
+    (broken / "PidController.fmu").write_bytes(
+        (standin / "PidController.fmu").read_bytes()[:5000])                  # truncated
+    code, _, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", broken,
+                       "--output", tmp_path / "x.ssp")
+    assert_one_line_error(code, err, "cannot read", "BadZipFile")
+    with zipfile.ZipFile(standin / f"{PLANT}.fmu") as source, \
+            zipfile.ZipFile(broken / f"{PLANT}.fmu", "w") as target:     # broken XML
+        for item in source.infolist():
+            data = source.read(item)
+            target.writestr(item, data[:-200] if item.filename == "modelDescription.xml" else data)
+    shutil.copy(standin / "PidController.fmu", broken)
+    code, _, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", broken,
+                       "--output", tmp_path / "x.ssp")
+    assert_one_line_error(code, err, "cannot read", "AgcPlant.fmu")
+    code, _, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", standin,
+                       "--output", tmp_path)
+    assert_one_line_error(code, err, "is a folder")
+
+
+def test_export_ssp_writes_the_scenario_events(capsys, standin, tmp_path):
+    """They were dropped without a word: the loop in the .ssp never left x = 0."""
+    path = tmp_path / "up.ssp"
+    code, out, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", standin,
+                         "--scenario", "load-step", "--output", path)
+    assert code == 0, err
+    osp = json.loads((tmp_path / "up-scenario.json").read_text())
+    assert osp["end"] == 5.0
+    assert [(e["time"], e["model"], e["variable"], e["action"], e["value"])
+            for e in osp["events"]] == [(0.0, "controller", "x_ref", "override", 5e-4),
+                                        (2.5, "plant", "F_load", "override", 2e5)]
+    with zipfile.ZipFile(path) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert 'type="com.github.ecos-platform.scenario"' in ssd
+    assert 'id="plant::F_load"' in ssd and 'id="controller::x_ref"' in ssd
+    assert "2 scenario events" in err
+    assert ssp.validate(path) == []
+
+
+def test_export_ssp_warns_about_a_loop_unstable_in_its_coupling(capsys, fmu_dir, tmp_path):
+    """The traditional backstepping controller in a Jacobi master: 364 um, a limit cycle."""
+    require_fmu(fmu_dir, "BacksteppingController")
+    code, _, err = agc(capsys, "export-ssp", "--controller", "backstepping", "--fmus", fmu_dir,
+                       "--output", tmp_path / "bs.ssp")
+    assert code == 0
+    assert "warning: this loop oscillates with jacobi coupling" in err and "364" in err
+    code, _, err = agc(capsys, "export-ssp", "--controller", "backstepping", "--fmus", fmu_dir,
+                       "--output", tmp_path / "bs-gs.ssp", "--coupling", "gauss-seidel")
+    assert code == 0 and "warning" not in err
+
+
+def test_a_step_longer_than_the_design_is_warned_and_scored(capsys, fmu_dir):
+    """A 0.3 s step makes the PID loop bang-bang (+-10 V): it was scored "limit cycle: no",
+    without a warning."""
+    require_fmu(fmu_dir, "PidController")
+    code, out, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                         "--fmus", fmu_dir, "--step", "0.3")
+    assert code == 0, err
+    assert "warning: the communication step 0.3 s is longer than controller" in err
+    assert "crossover" in err and "0.0149 s" in err
+    assert out.splitlines()[2].split("|")[-2].strip() == "yes"
+    code, out, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                         "--fmus", fmu_dir, "--stop-time", "0.5")
+    assert code == 0 and "warning" not in err
+    assert out.splitlines()[2].split("|")[-2].strip() == "no"   # a transient, not a cycle
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"agc-cosim {version('agc-cosim')}"
+
+
+def test_vv_shows_the_fmu_loggers_and_not_matplotlib(standin, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "-vv", "run", "--scenario",
+                           "step-up", "--controller", "pid", "--fmus", str(standin),
+                           "--stop-time", "0.01", "--plot", str(tmp_path / "p.png")],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.splitlines()
+    assert any(line.startswith("fmu.plant: DEBUG: instantiated AgcPlant.fmu") for line in lines)
+    assert any(line.startswith("fmu.controller: DEBUG: fmi2ExitInitializationMode")
+               for line in lines)
+    assert not [line for line in lines if line.startswith("matplotlib")]

@@ -135,7 +135,10 @@ def test_the_cli_runs_on_an_existing_scheduler(client, fmus, tmp_path, capsys):
                      "--vary", "plant.F_c=x0.8:x1.2", "--stop-time", str(STOP),
                      "--fmus", str(fmus), "--scheduler", address, "--no-plots",
                      "--output-dir", str(tmp_path)])
-    assert code == 0 and "2 of 2 samples finished: 2 ran" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert code == 0 and "2 of 2 samples finished: 2 ran" in out
+    # regression (issue 13): --no-plots still reported plots
+    assert "no figures" in err and "plots" not in err and not list(tmp_path.glob("*.png"))
     with open(tmp_path / "samples.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["status"] for r in rows] == ["ok", "ok"]
