@@ -55,13 +55,16 @@ class Scenario:
                              f"{_json_type(data)}")
         unknown = set(data) - KEYS
         if unknown:
-            raise CosimError(f"{where}: unknown keys {', '.join(sorted(unknown))} "
+            raise CosimError(f"{where}: unknown keys {', '.join(sorted(map(repr, unknown)))} "
                              f"(known: {', '.join(sorted(KEYS))})")
         if "stop_time" not in data:
             raise CosimError(f"{where}: stop_time is missing")
         stop_time = check_finite(f"{where}: stop_time", data["stop_time"])
         step_size = check_finite(f"{where}: step_size", data.get("step_size", 1e-3))
-        check_grid(stop_time, step_size)  # positive, and the step divides the run
+        try:
+            check_grid(stop_time, step_size)  # positive, and the step divides the run
+        except CosimError as error:
+            raise CosimError(f"{where}: {error}") from None
         start_values = _mapping(data.get("start_values", {}), f"{where}: start_values")
         for instance, values in start_values.items():
             values = _mapping(values, f"{where}: start_values.{instance}")
@@ -83,8 +86,14 @@ class Scenario:
                                  f"[0, {stop_time:g}] s")
             events.append(Event(time, str(e["variable"]),
                                 check_finite(f"{where}: event {k} value", e["value"])))
-        for qualified in list(inputs) + [e.variable for e in events]:
-            split_name(qualified)
+        for qualified in list(inputs) + [e.variable for e in events] + [
+                f"{i}.{v}" for i, values in start_values.items() for v in values]:
+            if not qualified.isprintable() or any(c.isspace() for c in qualified):
+                raise CosimError(f"{where}: {qualified!r} is not a variable name")
+            try:
+                split_name(qualified)
+            except CosimError as error:
+                raise CosimError(f"{where}: {error}") from None
         return cls(name=name, description=str(data.get("description", "")),
                    stop_time=stop_time, step_size=step_size, start_values=start_values,
                    inputs=inputs, events=sorted(events, key=lambda e: e.time))

@@ -159,3 +159,26 @@ def test_tables():
     assert "| pid | 3.2 | never | n/a |" in md
     assert json.loads(metrics.to_json(table))["pid"] == {
         "peak_abs_e_m": 3.2e-6, "settle_time_s": "never", "chatter_rms_V": None}
+
+
+@pytest.mark.parametrize("controller", ["PidController", "BacksteppingController"])
+def test_real_loops_on_a_sine_set_point_are_not_limit_cycles(fmu_dir, controller):
+    """Regression (issue 13): PID and backstepping following a 0.5 Hz sine were scored
+    "limit cycle: yes". A noisy measurement of the same stable PID loop is not one either."""
+    from conftest import require_fmu
+    from orchestrator.system import agc_system
+
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), require_fmu(fmu_dir, controller))
+    result = system.run(3.0, 1e-3, progress=False, input_functions={
+        "controller.x_ref": lambda t: 0.25e-3 * (1 - math.cos(2 * math.pi * 0.5 * t))})
+    x, x_d, v = result["plant.x"], result["controller.x_d"], result["controller.v"]
+    assert np.ptp(v[-500:]) > metrics.LC_V_PP          # the command does swing
+    assert not metrics.from_result(result)["limit_cycle"]
+    if controller == "PidController":   # + 1 um RMS sensor noise, as the PID sees it (Kp e)
+        rng = np.random.default_rng(1)
+        noisy = v + 8e4 * 1e-6 * rng.standard_normal(v.size)
+        settled = system.run(3.0, 1e-3, inputs={"controller.x_ref": 5e-4}, progress=False)
+        e = settled["plant.x"] - settled["controller.x_d"] + 1e-6 * rng.standard_normal(v.size)
+        lc = metrics.limit_cycle(settled.time, e, settled["controller.v"] + noisy - v,
+                                 2.5, x_d=settled["controller.x_d"])
+        assert lc["judged"] and lc["v_pp"] > metrics.LC_V_PP and not lc["cycle"], lc

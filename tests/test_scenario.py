@@ -1,5 +1,6 @@
 """orchestrator.scenario: scenarios are data files with the issue's semantics."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -46,7 +47,7 @@ def test_a_scenario_file_by_path(tmp_path):
 
 
 @pytest.mark.parametrize("data, message", [
-    ({"stop_time": 1.0, "stoptime": 2.0}, "unknown keys stoptime"),
+    ({"stop_time": 1.0, "stoptime": 2.0}, "unknown keys 'stoptime'"),
     ({"description": "no stop time"}, "stop_time is missing"),
     ({"stop_time": 1.0, "events": [{"time": "soon", "variable": "a.b", "value": 1}]},
      "not a number"),
@@ -72,3 +73,63 @@ def test_system_start_values_win_over_the_scenario(fmu_dir, p_controller_fmu):
                         plant_start={"x_start": 1e-4})
     r = scenario.load("step-down").run(system, stop_time=0.01, step_size=5e-3)
     assert r["plant.x"][0] == 1e-4 and len(r) == 3
+
+
+def test_a_run_leaves_the_system_as_it_was(fmu_dir, p_controller_fmu):
+    """Regression (issue 13): step-down stored x_start = 0.5 mm on the system, so step-up on
+    the same system started at 0.5 mm."""
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu)
+    before = {n: dict(c.start_values) for n, c in system.components.items()}
+    scenario.load("step-down").run(system, stop_time=0.01)
+    assert {n: c.start_values for n, c in system.components.items()} == before
+    up = scenario.load("step-up").run(system, stop_time=0.01)
+    assert up["plant.x"][0] == 0.0
+
+
+# ---- property-based: the loader either gives a valid scenario or one CosimError ----------
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+JSON_LEAVES = st.none() | st.booleans() | st.integers(-10, 10) | st.floats(allow_nan=True) \
+    | st.text(max_size=8)
+JSON = st.recursive(JSON_LEAVES, lambda inner: st.lists(inner, max_size=3)
+                    | st.dictionaries(st.text(max_size=8), inner, max_size=3), max_leaves=8)
+NAMES = st.sampled_from(["controller.x_ref", "plant.F_load", "plant.v", "x_ref", "a.b.c", ""])
+NUMBERS = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-5, 5) | st.text(max_size=3)
+EVENT = st.fixed_dictionaries({"time": NUMBERS, "variable": NAMES, "value": NUMBERS})
+SCENARIO = st.fixed_dictionaries(
+    {"stop_time": NUMBERS},
+    optional={"step_size": NUMBERS, "description": st.text(max_size=10),
+              "events": st.lists(EVENT, max_size=4) | JSON,
+              "inputs": st.dictionaries(NAMES, NUMBERS, max_size=2) | JSON,
+              "start_values": st.dictionaries(st.sampled_from(["plant", "controller"]),
+                                              st.dictionaries(st.text(max_size=5), NUMBERS,
+                                                              max_size=2) | JSON, max_size=2)})
+
+
+def check_loaded(data):
+    try:
+        s = scenario.Scenario.from_dict("drawn", data)
+    except CosimError as error:
+        text = str(error)
+        assert "\n" not in text and (text.startswith("scenario drawn: ") or
+                                     text.startswith(("step size", "stop time"))), text
+        return
+    # what is accepted is runnable: positive step dividing the run, events inside it, finite
+    n = round(s.stop_time / s.step_size)
+    assert s.step_size > 0 and abs(n * s.step_size - s.stop_time) <= 1e-6 * s.step_size
+    assert all(0.0 <= e.time <= s.stop_time and math.isfinite(e.value) for e in s.events)
+    assert [e.time for e in s.events] == sorted(e.time for e in s.events)
+    assert all(math.isfinite(v) for v in s.inputs.values())
+    assert all(math.isfinite(v) for values in s.start_values.values() for v in values.values())
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(SCENARIO)
+def test_drawn_scenarios_load_or_fail_in_one_line(data):
+    check_loaded(data)
+
+
+@settings(max_examples=100, deadline=None)
+@given(JSON)
+def test_any_json_loads_or_fails_in_one_line(data):
+    check_loaded(data)

@@ -207,3 +207,12 @@ def test_run_on_lent_instances_reset_between_runs(fmu_dir, p_controller_fmu):
             fmu.close()
     with pytest.raises(CosimError, match="not components"):
         run(system, instances={"pump": None})
+
+
+def test_a_start_value_the_fmu_refuses_stops_the_run(fmu_dir, p_controller_fmu):
+    """Regression (issue 13): ``--set plant.x=1`` (an output) was only logged by the FMU
+    (fmi2SetReal cannot fail in pythonfmu) and the run went on."""
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
+                        plant_start={"x": 1.0})
+    with pytest.raises(CosimError, match="plant: the FMU refused its start values"):
+        system.run(0.01, 1e-3, progress=False)

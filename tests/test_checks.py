@@ -1,0 +1,126 @@
+"""orchestrator.checks: the one validation of --set, --step and scenarios, against the FMUs.
+
+The argument checks are also drawn by hypothesis, through ``agc-cosim run`` itself: every
+drawn command either runs or fails with one line and exit code 2, never a traceback, and what
+it accepts the FMUs take without logging an error.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import require_fmu
+from orchestrator import checks, cli, scenario as scenarios
+from orchestrator.build import CONTROLLERS, PLANT
+from orchestrator.fmi import CosimError
+from orchestrator.system import agc_system
+
+
+@pytest.fixture(scope="module")
+def loop(fmu_dir):
+    return agc_system(require_fmu(fmu_dir, PLANT), require_fmu(fmu_dir, "PidController"))
+
+
+def test_parse_set():
+    assert checks.parse_set(["plant.F_c=3250", "controller.Kp = 1e4"]) == {
+        "plant": {"F_c": 3250.0}, "controller": {"Kp": 1e4}}
+    for bad, message in (("plant.F_c", "INSTANCE.NAME=VALUE"), ("pump.F_c=1", "no instance"),
+                         ("plant.F_c=x", "not a number"), ("plant.F_c=inf", "not finite")):
+        with pytest.raises(CosimError, match=message):
+            checks.parse_set([bad])
+
+
+def test_check_static():
+    up = scenarios.load("load-step")
+    assert checks.check_static(up, None, None) == (5.0, 1e-3)
+    assert checks.check_static(up, 2e-3, 3.0) == (3.0, 2e-3)
+    with pytest.raises(CosimError, match="2.5 s lies outside the run"):
+        checks.check_static(up, None, 2.0)
+    with pytest.raises(CosimError, match="does not divide"):
+        checks.check_static(up, 7e-4, None)
+
+
+def test_start_values_against_the_fmus(loop):
+    plant = loop.components["plant"].path
+    checks.check_start_values("plant", plant, {"--set": {"F_c": 3000.0, "x_start": 1e-3}})
+    for values, message in (({"x": 1.0}, "continuous output"), ({"F_cc": 1.0}, "F_c"),
+                            ({"m_c": -1.0}, r"outside its range \[0"),
+                            ({"m_c": 0.0}, "m_c = 0.0 must be > 0"),
+                            ({"F_s": 2000.0}, "F_s")):
+        with pytest.raises(CosimError, match=message):
+            checks.check_start_values("plant", plant, {"--set": values})
+    # the merged values are validated together: the scenario's F_c with a --set F_s
+    with pytest.raises(CosimError, match="scenario s / --set on plant"):
+        checks.check_start_values("plant", plant, {"scenario s": {"F_c": 3000.0},
+                                                   "--set": {"F_s": 2900.0}})
+
+
+def test_scenario_inputs_against_the_fmus(loop):
+    checks.check_against_fmus(loop, scenarios.load("load-step"))
+    bad = scenarios.Scenario.from_dict("bad", {"stop_time": 1.0, "events": [
+        {"time": 0.5, "variable": "plant.p_L", "value": 1.0}]})
+    with pytest.raises(CosimError, match="plant.p_L is a output, not an input"):
+        checks.check_against_fmus(loop, bad)
+
+
+def test_loop_rate_and_step_warning(fmu_dir):
+    rate, how = checks.loop_rate("PidController", {})
+    assert rate == pytest.approx(8e4 * 1.9e-5 * 5.0 / 0.113354) and "crossover" in how
+    assert checks.loop_rate("AdaptiveBacksteppingController", {})[0] == 410.0   # k3
+    assert checks.loop_rate("BacksteppingController", {"k2": 500.0}) == (500.0, "k2 = 500 1/s")
+    assert checks.loop_rate("TestPController", {}) is None
+    system = agc_system(require_fmu(fmu_dir, PLANT),
+                        require_fmu(fmu_dir, CONTROLLERS["adaptive"]))
+    assert checks.step_warning(system, 1e-3) is None
+    assert "below 0.00244 s" in checks.step_warning(system, 0.01)
+
+
+def test_output_path(tmp_path):
+    assert checks.output_path(tmp_path / "a.ssp", ".ssp") == tmp_path / "a.ssp"
+    with pytest.raises(CosimError, match="is a folder"):
+        checks.output_path(tmp_path, ".ssp")
+    with pytest.raises(CosimError, match="expected a .ssp file name"):
+        checks.output_path(tmp_path / "a.zip", ".ssp")
+
+
+# ---- property-based: agc-cosim run on drawn arguments ------------------------------------
+VARIABLES = st.sampled_from(["plant.F_c", "plant.F_s", "plant.m_c", "plant.x", "plant.z",
+                             "plant.b_l", "plant.x_start", "plant.F_load", "plant.nope",
+                             "controller.Kp", "controller.x_ref", "controller.v", "pump.F_c",
+                             "plant", ".F_c", "plant."])
+VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                   st.sampled_from(["0", "-1", "1e300", "2500", "abc", "", "0.3"]))
+SET_ITEMS = st.tuples(VARIABLES, st.sampled_from(["=", "", "=="]), VALUES).map("".join)
+STEPS = st.one_of(st.none(), st.sampled_from([1e-3, 2e-3, 5e-3, 7e-4, 0.0, -1e-3, 3e-3,
+                                              math.nan, 0.01, 1e-4]))
+
+
+@pytest.fixture(scope="module")
+def real_folder(fmu_dir, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("drawn")
+    for name in (PLANT, CONTROLLERS["pid"]):
+        shutil.copy(require_fmu(fmu_dir, name), folder)
+    return folder
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(items=st.lists(SET_ITEMS, max_size=3), step=STEPS)
+def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items, step):
+    argv = ["run", "--scenario", "step-up", "--controller", "pid", "--fmus", str(real_folder),
+            "--stop-time", "0.01"] + [f"--set={item}" for item in items]
+    if step is not None:
+        argv.append(f"--step={step!r}")
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    if code == 0:
+        assert out.startswith("| controller |")
+        assert "fmu." not in err and "error" not in err   # nothing the FMUs refused
+    else:
+        assert code == 2, err
+        lines = [line for line in err.splitlines() if not line.startswith("agc-cosim: warning")]
+        assert len(lines) == 1 and lines[0].startswith("agc-cosim: error: "), err
