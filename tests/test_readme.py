@@ -1,5 +1,7 @@
 """The README is part of the interface: its parameter table and commands match the code."""
 import re
+
+import pytest
 from pathlib import Path
 
 from fmu_plant import physics
@@ -25,3 +27,30 @@ def test_ci_runs_the_readme_test_command():
     command = block.split("\n", 1)[1].strip()
     assert "pytest" in command and "pip install" in command
     assert "<!-- test-command -->" in CI  # .ci/run reads the line after that marker
+
+
+def test_readme_plant_figures_measured(fmu_dir):
+    """The plant alone, open loop, at 1 ms and 0.1 ms communication steps: how far apart x is
+    (the README claims 2e-11 m), and xdot at 3 s of the README's fmpy example (1 V, 50 kN from
+    t = 1 s; the README says 0.254 mm/s). Printed for the docs; asserted only to what the
+    physics guarantees (the step barely matters: well below 1 um; xdot within 1 %)."""
+    import numpy as np
+
+    from conftest import require_fmu
+    from orchestrator.system import System
+
+    system = System()
+    system.add_component("plant", require_fmu(fmu_dir, "AgcPlant"))
+    cases = {"1 V from rest": [], "README example, 50 kN at 1 s": [(1.0, "plant.F_load", 5e4)]}
+    for label, events in cases.items():
+        runs = [system.run(3.0, h, inputs={"plant.v": 1.0, "plant.F_load": 0.0},
+                           events=events, record=["plant.x", "plant.xdot"], progress=False)
+                for h in (1e-3, 1e-4)]
+        coarse, fine = runs[0], runs[1]
+        x_fine = fine["plant.x"][::10]
+        gap = float(np.max(np.abs(coarse["plant.x"] - x_fine)))
+        print(f"README claim check, {label}: max |x(1 ms) - x(0.1 ms)| = {gap:.3g} m; "
+              f"xdot(3 s) = {coarse['plant.xdot'][-1] * 1e3:.4g} mm/s")
+        assert gap < 1e-6
+        if events:
+            assert coarse["plant.xdot"][-1] == pytest.approx(0.254e-3, rel=0.01)
