@@ -33,7 +33,11 @@ def test_unknown_variable_lists_close_matches(plant):
 
 
 def test_names_by_causality(plant):
-    assert plant.names("input") == ["v", "F_load"]
+    from fmu_plant.agc_plant_fmu import AgcPlant
+
+    # in model order, as the FMU declares them (v, F_load, then the load-stiffness inputs)
+    assert plant.names("input") == [spec.name for spec in AgcPlant.INPUTS]
+    assert plant.names("input")[:2] == ["v", "F_load"]
     assert plant.names("output")[:3] == ["x", "xdot", "p_L"]
 
 
