@@ -124,3 +124,25 @@ def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items,
         assert code == 2, err
         lines = [line for line in err.splitlines() if not line.startswith("agc-cosim: warning")]
         assert len(lines) == 1 and lines[0].startswith("agc-cosim: error: "), err
+
+
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(items=st.lists(SET_ITEMS, max_size=2), step=STEPS)
+def test_run_and_export_ssp_give_the_same_verdict(capsys, real_folder, tmp_path_factory,
+                                                  items, step):
+    """One validation: drawn --set and --step are refused by both commands with the same
+    line, or accepted by both."""
+    folder = tmp_path_factory.mktemp("verdict")
+    short = folder / "short.json"      # a short run: both commands simulate it
+    short.write_text('{"stop_time": 0.06, "inputs": {"controller.x_ref": 0.0}, "events": '
+                     '[{"time": 0.0, "variable": "controller.x_ref", "value": 0.0005}]}')
+    common = ["--scenario", str(short), "--controller", "pid", "--fmus", str(real_folder)] \
+        + [f"--set={item}" for item in items] + ([f"--step={step!r}"] if step is not None else [])
+    verdicts = []
+    for command in (["run"], ["export-ssp", "--output", str(folder / "x.ssp")]):
+        code = cli.main(command[:1] + common + command[1:])
+        err = capsys.readouterr().err
+        errors = [line for line in err.splitlines() if line.startswith("agc-cosim: error")]
+        verdicts.append((code, errors))
+    assert verdicts[0] == verdicts[1]
