@@ -283,7 +283,9 @@ def _(parser):
     parser.add_argument("--output", type=Path, required=True, help="the .ssp file")
     parser.add_argument("--fmus", type=Path, default=None)
     parser.add_argument("--scenario", default=None,
-                        help="take stop time, step and initial values from this scenario")
+                        help="take stop time, step, start values and events from this "
+                             "scenario (events: in the SSD for ecos, and in "
+                             "<output>-scenario.json for libcosim)")
     parser.add_argument("--step", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
     parser.add_argument("--gains", default=None)
@@ -351,6 +353,10 @@ def main(argv=None) -> int:
         return int(args.handler(args) or 0)
     except CosimError as error:
         print(f"agc-cosim: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # a file the user named cannot be written or read
+        where = f"{error.filename}: " if getattr(error, "filename", None) else ""
+        print(f"agc-cosim: error: {where}{error.strerror or error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("agc-cosim: interrupted", file=sys.stderr)

@@ -319,6 +319,12 @@ def test_export_ssp_refuses_broken_fmus_and_a_folder(capsys, standin, tmp_path):
     assert_one_line_error(code, err, "is a folder")
 
 
+def test_run_output_naming_a_folder(capsys, standin, tmp_path):
+    code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                       "--fmus", standin, "--stop-time", "0.01", "--output", tmp_path)
+    assert_one_line_error(code, err, str(tmp_path), "Is a directory")
+
+
 def test_export_ssp_writes_the_scenario_events(capsys, standin, tmp_path):
     """They were dropped without a word: the loop in the .ssp never left x = 0."""
     path = tmp_path / "up.ssp"
