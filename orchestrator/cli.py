@@ -35,7 +35,7 @@ LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_contr
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
 log = logging.getLogger("agc-cosim")
-_WARNED: set = set()  # warnings said once per process (compare runs three controllers)
+_WARNED: set = set()  # warnings said once per command (compare runs three controllers)
 
 
 @dataclass
@@ -349,6 +349,7 @@ def main(argv=None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
     configure_logging(args.verbose)
+    _WARNED.clear()
     try:
         return int(args.handler(args) or 0)
     except CosimError as error:

@@ -126,11 +126,13 @@ def run_host(command: list, what: str, env: dict | None = None, check_env: bool 
 def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = None) -> dict:
     """Run the archive ``ssp`` in ecos (ecospy, plain ``init``) in a subprocess; the final
     value of each ``"instance.variable"`` of ``names``, and ``"time"``."""
+    env = host_environment() if env is None else env
+    check_host_environment(env)
     problem = ecos_library_problem()
     if problem:
         raise CosimError(problem)
     done = run_host([sys.executable, "-m", "orchestrator.hosts", ssp, repr(float(stop_time)),
-                     repr(float(step_size)), *names], f"ecos on {ssp}", env)
+                     repr(float(step_size)), *names], f"ecos on {ssp}", env, check_env=False)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
