@@ -144,12 +144,12 @@ def simulate(args, controller: str, fmu_dir: Path):
     return scenario, result, metrics.from_result(result, t_load=loads[0] if loads else None)
 
 
-def check_experiment(args, controllers, scenario_name=None) -> tuple[float, float]:
+def check_experiment(args, controllers) -> tuple[float, float]:
     """Fail fast, before any FMU is built or loaded: scenario, ``--step`` against the stop
     time, ``--set`` syntax and ``--gains``; ``(stop_time, step)`` of the run."""
     from orchestrator import checks, scenario as scenarios
 
-    scenario = scenarios.load(scenario_name or args.scenario)
+    scenario = scenarios.load(args.scenario)
     times = checks.check_static(scenario, args.step, getattr(args, "stop_time", None))
     parse_set(args.set)
     for controller in controllers:

@@ -49,6 +49,8 @@ from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches
 from orchestrator.results import Result
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+#: more communication steps than this in one run is a typo (1e9 steps take days), refused
+MAX_STEPS = 1e9
 #: the project's closed loop: plant output -> controller input and back
 AGC_WIRING = (("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
               ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v"))
@@ -90,7 +92,11 @@ def check_grid(stop_time: float, step_size: float, start_time: float = 0.0) -> i
     span = check_finite("stop time", stop_time) - check_finite("start time", start_time)
     if span <= 0.0:
         raise CosimError(f"stop time {stop_time!r} must be after start time {start_time!r}")
-    n = round(span / h)
+    steps = span / h
+    if not steps <= MAX_STEPS:
+        raise CosimError(f"{steps:.3g} steps of {h!r} s to {stop_time!r} s: more than the "
+                         f"{MAX_STEPS:.0e} a run may take")
+    n = round(steps)
     if n < 1 or abs(n * h - span) > 1e-6 * h:
         raise CosimError(f"step size {h!r} does not divide the run length {span!r} "
                          f"({span / h:.6g} steps)")

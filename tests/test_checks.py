@@ -7,6 +7,7 @@ it accepts the FMUs take without logging an error.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 
 import pytest
@@ -106,7 +107,7 @@ def real_folder(fmu_dir, tmp_path_factory):
     return folder
 
 
-@settings(max_examples=40, deadline=None,
+@settings(derandomize=bool(os.environ.get("CI")), max_examples=40, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(items=st.lists(SET_ITEMS, max_size=3), step=STEPS)
 def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items, step):
@@ -126,7 +127,7 @@ def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items,
         assert len(lines) == 1 and lines[0].startswith("agc-cosim: error: "), err
 
 
-@settings(max_examples=12, deadline=None,
+@settings(derandomize=bool(os.environ.get("CI")), max_examples=12, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(items=st.lists(SET_ITEMS, max_size=2), step=STEPS)
 def test_run_and_export_ssp_give_the_same_verdict(capsys, real_folder, tmp_path_factory,

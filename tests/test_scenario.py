@@ -1,6 +1,7 @@
 """orchestrator.scenario: scenarios are data files with the issue's semantics."""
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -123,13 +124,13 @@ def check_loaded(data):
     assert all(math.isfinite(v) for values in s.start_values.values() for v in values.values())
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(derandomize=bool(os.environ.get("CI")), max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(SCENARIO)
 def test_drawn_scenarios_load_or_fail_in_one_line(data):
     check_loaded(data)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(derandomize=bool(os.environ.get("CI")), max_examples=100, deadline=None)
 @given(JSON)
 def test_any_json_loads_or_fails_in_one_line(data):
     check_loaded(data)

@@ -216,3 +216,10 @@ def test_a_start_value_the_fmu_refuses_stops_the_run(fmu_dir, p_controller_fmu):
                         plant_start={"x": 1.0})
     with pytest.raises(CosimError, match="plant: the FMU refused its start values"):
         system.run(0.01, 1e-3, progress=False)
+
+
+def test_a_run_of_absurd_length_is_refused():
+    """Found by hypothesis (tests/test_scenario.py): a stop time of 1.8e305 s overflowed."""
+    with pytest.raises(CosimError, match="more than the 1e\\+09 a run may take"):
+        check_grid(1.8e305, 1e-3)
+    assert check_grid(1e6, 1e-3) == 10**9
