@@ -301,8 +301,11 @@ class _Plan:
         for name in self.order:  # a refused start value is only logged by the FMU (fmi2SetReal
             fmu = self.fmus[name]  # cannot fail in pythonfmu): stop here, not steps later
             if fmu.errors_logged > errors_before[name]:
-                raise CosimError(f"{name}: the FMU refused its start values or initialisation; "
-                                 f"last log messages:\n{fmu.log_tail()}")
+                reason = next((m for m in reversed(fmu.recent_log) if m.startswith("[Error]")),
+                              "").removeprefix("[Error] ").splitlines()[:1]
+                raise CosimError(f"{name}: the FMU refused its start values or initialisation"
+                                 f"{': ' + reason[0] if reason else ''}; last log messages:\n"
+                                 f"{fmu.log_tail()}")
 
     def loop(self, jacobi: bool, progress: bool) -> np.ndarray:
         n, h, t0, width = self.n, self.h, self.t0, len(self.columns)

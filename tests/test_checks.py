@@ -11,7 +11,7 @@ import os
 import shutil
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from conftest import require_fmu
 from orchestrator import checks, cli, scenario as scenarios
@@ -110,6 +110,7 @@ def real_folder(fmu_dir, tmp_path_factory):
 @settings(derandomize=bool(os.environ.get("CI")), max_examples=40, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(items=st.lists(SET_ITEMS, max_size=3), step=STEPS)
+@example(items=["plant.x_start=2500"], step=None)   # the plant takes it, the controller not
 def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items, step):
     argv = ["run", "--scenario", "step-up", "--controller", "pid", "--fmus", str(real_folder),
             "--stop-time", "0.01"] + [f"--set={item}" for item in items]
@@ -124,12 +125,18 @@ def test_drawn_run_arguments_run_or_fail_in_one_line(capsys, real_folder, items,
     else:
         assert code == 2, err
         lines = [line for line in err.splitlines() if not line.startswith("agc-cosim: warning")]
-        assert len(lines) == 1 and lines[0].startswith("agc-cosim: error: "), err
+        # one line that says it all; an FMU's refusal adds its last log messages, indented
+        assert lines[0].startswith("agc-cosim: error: "), err
+        assert all(line.startswith("  ") for line in lines[1:]), err
+        if len(lines) > 1:
+            assert "refused" in lines[0] or "returned" in lines[0], err
 
 
 @settings(derandomize=bool(os.environ.get("CI")), max_examples=12, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(items=st.lists(SET_ITEMS, max_size=2), step=STEPS)
+@example(items=["plant.x_start=2500"], step=None)
+@example(items=["plant.F_c=3000"], step=2e-3)     # accepted by both
 def test_run_and_export_ssp_give_the_same_verdict(capsys, real_folder, tmp_path_factory,
                                                   items, step):
     """One validation: drawn --set and --step are refused by both commands with the same
@@ -144,6 +151,9 @@ def test_run_and_export_ssp_give_the_same_verdict(capsys, real_folder, tmp_path_
     for command in (["run"], ["export-ssp", "--output", str(folder / "x.ssp")]):
         code = cli.main(command[:1] + common + command[1:])
         err = capsys.readouterr().err
-        errors = [line for line in err.splitlines() if line.startswith("agc-cosim: error")]
-        verdicts.append((code, errors))
+        errors = [line for line in err.splitlines() if line.startswith("agc-cosim: error: ")]
+        # export-ssp runs the loop with its host's coupling and says so before the reason
+        reason = [e.removeprefix("agc-cosim: error: ").split("so it would in the host: ")[-1]
+                  .split(" at t = ")[0].split("; last log")[0] for e in errors]
+        verdicts.append((code, reason))
     assert verdicts[0] == verdicts[1]

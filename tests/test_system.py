@@ -214,7 +214,8 @@ def test_a_start_value_the_fmu_refuses_stops_the_run(fmu_dir, p_controller_fmu):
     (fmi2SetReal cannot fail in pythonfmu) and the run went on."""
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
                         plant_start={"x": 1.0})
-    with pytest.raises(CosimError, match="plant: the FMU refused its start values"):
+    with pytest.raises(CosimError, match="plant: the FMU refused its start values or "
+                                         "initialisation: fmi2SetReal on output 'x' refused"):
         system.run(0.01, 1e-3, progress=False)
 
 
