@@ -273,7 +273,7 @@ def _export_ssp(args):
     print(path)
     if s is not None and s.events:
         print(f"agc-cosim: {len(s.events)} scenario events: in the SSD for ecos, and in "
-              f"{ssp.scenario_path(path)} for libcosim (cosim run ... --scenario FILE)",
+              f"{ssp.scenario_path(path)} for libcosim's scenario manager",
               file=sys.stderr)
 
 

@@ -17,8 +17,8 @@ What the hosts apply, and so what the archive carries (measured in tests/test_in
   in its ``modelDescription.xml``); the ``.ssv`` files hold them too, all under one set name,
   :data:`PARAMETER_SET`, so ``--parameterSet initial`` gives the same run;
 * timed events (SSP 1.0 has none): written for each host in the form it runs -- an OSP
-  scenario file next to the archive (``<name>-scenario.json``: ``cosim run`` ``--scenario``,
-  libcosim's scenario manager), and ecos' scenario inside the SSD (a ``DefaultExperiment``
+  scenario file next to the archive (``<name>-scenario.json``, for libcosim's scenario
+  manager), and ecos' scenario inside the SSD (a ``DefaultExperiment``
   annotation of type ``com.github.ecos-platform.scenario``, which ecos loads with the
   archive). Each event is put on the communication step it acts at in the project's master
   (the first step starting at or after its time), with an ``end`` at the stop time so that
