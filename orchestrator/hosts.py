@@ -7,7 +7,7 @@ checks the environment first and turns a crash into one line that says what is m
 
 :func:`run_ecos` runs an archive through ecos' Python binding (ecospy) in a subprocess with
 that environment and a plain ``init`` (no parameter set named), and returns the final values.
-``python -m orchestrator.hosts SSP STOP STEP NAME...`` is that subprocess.
+``python -m orchestrator.hosts SSP STOP STEP SET|- NAME...`` is that subprocess.
 """
 from __future__ import annotations
 
@@ -123,16 +123,19 @@ def run_host(command: list, what: str, env: dict | None = None, check_env: bool 
     return done
 
 
-def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = None) -> dict:
-    """Run the archive ``ssp`` in ecos (ecospy, plain ``init``) in a subprocess; the final
-    value of each ``"instance.variable"`` of ``names``, and ``"time"``."""
+def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = None,
+             parameter_set: str | None = None) -> dict:
+    """Run the archive ``ssp`` in ecos (ecospy; a plain ``init``, or with the SSP parameter set
+    ``parameter_set``) in a subprocess; the final value of each ``"instance.variable"`` of
+    ``names``, and ``"time"``."""
     env = host_environment() if env is None else env
     check_host_environment(env)
     problem = ecos_library_problem()
     if problem:
         raise CosimError(problem)
     done = run_host([sys.executable, "-m", "orchestrator.hosts", ssp, repr(float(stop_time)),
-                     repr(float(step_size)), *names], f"ecos on {ssp}", env, check_env=False)
+                     repr(float(step_size)), parameter_set or "-", *names], f"ecos on {ssp}",
+                    env, check_env=False)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -140,10 +143,13 @@ def _ecos_main(argv) -> int:
     """In the host subprocess: run the archive, print the final values as one JSON line."""
     from ecospy import EcosSimulation
 
-    path, stop_time, step_size, *names = argv
+    path, stop_time, step_size, parameter_set, *names = argv
     stop_time, step_size = float(stop_time), float(step_size)
     sim = EcosSimulation(ssp_path=str(path), step_size=step_size)
-    sim.init()   # plain: no parameter set named
+    if parameter_set == "-":
+        sim.init()   # plain: no parameter set named
+    else:
+        sim.init(parameter_set=parameter_set)
     sim.step(round(stop_time / step_size))
     values = {name: sim.get_real(name.replace(".", "::", 1)) for name in names}
     values["time"] = sim.get_time()

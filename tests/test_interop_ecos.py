@@ -55,13 +55,17 @@ def exported(fmu_dir, tmp_path_factory):
     return archive, scenario, ours
 
 
-def test_ecos_runs_the_exported_ssp_with_a_plain_init(exported):
+@pytest.mark.parametrize("parameter_set", [None, ssp.PARAMETER_SET])
+def test_ecos_runs_the_exported_ssp_with_a_plain_init(exported, parameter_set):
+    """A plain init (the FMUs carry their start values), and the same with the archive's
+    one parameter set named (it holds the same values for every component)."""
     problem = ecos_missing()
     if problem:
         pytest.skip(problem)
     archive, scenario, ours = exported
     final = hosts.run_ecos(archive, scenario.stop_time, scenario.step_size,
-                           [f"plant.{n}" for n in PLANT_STATE] + ["plant.F_c", "plant.F_load"])
+                           [f"plant.{n}" for n in PLANT_STATE] + ["plant.F_c", "plant.F_load"],
+                           parameter_set=parameter_set)
     assert final["time"] == pytest.approx(scenario.stop_time, abs=1e-9)
     assert final["plant.F_c"] == 3000.0 and final["plant.F_load"] == 1.5e5
     for n in PLANT_STATE:
