@@ -207,3 +207,20 @@ def test_run_on_lent_instances_reset_between_runs(fmu_dir, p_controller_fmu):
             fmu.close()
     with pytest.raises(CosimError, match="not components"):
         run(system, instances={"pump": None})
+
+
+def test_a_start_value_the_fmu_refuses_stops_the_run(fmu_dir, p_controller_fmu):
+    """Regression (issue 13): ``--set plant.x=1`` (an output) was only logged by the FMU
+    (fmi2SetReal cannot fail in pythonfmu) and the run went on."""
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
+                        plant_start={"x": 1.0})
+    with pytest.raises(CosimError, match="plant: the FMU refused its start values or "
+                                         "initialisation: fmi2SetReal on output 'x' refused"):
+        system.run(0.01, 1e-3, progress=False)
+
+
+def test_a_run_of_absurd_length_is_refused():
+    """Found by hypothesis (tests/test_scenario.py): a stop time of 1.8e305 s overflowed."""
+    with pytest.raises(CosimError, match="more than the 1e\\+09 a run may take"):
+        check_grid(1.8e305, 1e-3)
+    assert check_grid(1e6, 1e-3) == 10**9
