@@ -27,6 +27,10 @@ FMUS = {
     "BacksteppingController": ("fmu_controller/backstepping_fmu.py",
                                ("fmu_common", "fmu_controller")),
     "PidController": ("fmu_controller/pid_fmu.py", ("fmu_common", "fmu_controller")),
+    # the mill around the cylinder (issue 14)
+    "RollStand": ("fmu_plant/roll_stand_fmu.py", ("fmu_common", "fmu_plant")),
+    "ForceController": ("fmu_controller/force_fmu.py", ("fmu_common", "fmu_controller")),
+    "GaugeController": ("fmu_controller/gauge_fmu.py", ("fmu_common", "fmu_controller")),
 }
 #: FMI capability flags written into <CoSimulation>
 OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,

@@ -1,0 +1,83 @@
+"""RollStand.fmu: the roll stand with a coated electrode foil in the gap (FMI 2.0 CS slave).
+
+Registration only: the equations are in :mod:`fmu_plant.stand`, the gauge's transport delay in
+:mod:`fmu_common.delay`, the FMI state machine and checks in :mod:`fmu_common.slave`.
+
+Wiring to the cylinder (AgcPlant): ``plant.x -> stand.x``, ``stand.F -> plant.F_load``,
+``stand.k_F -> plant.k_load``, ``stand.x_F -> plant.x_load``: the plant follows the force
+linearised about the position it was solved at inside its step, so the stiff strip never lags.
+"""
+from fmu_common.delay_slave import DelaySlave as Fmi2Slave  # the binary looks for "(Fmi2Slave):"
+from fmu_common.variables import Var
+from fmu_plant import stand
+
+
+class RollStand(Fmi2Slave):
+    """Roll stand: mill stretch, electrode compaction (Meyer et al. 2017), gauge delay."""
+
+    description = ("Roll stand of an electrode calender: gaugemeter mill stretch, coated foil "
+                   "compacted by the line load (Meyer et al. 2017), force solved at every "
+                   "communication point, thickness gauge downstream, coating-weight and "
+                   "backup-roll eccentricity disturbances")
+    PARAMETERS = stand.PARAMETERS
+    INPUTS = (
+        Var("x", "m", 0.0, "AGC piston displacement (extension closes the gap)"),
+        Var("v_strip", "m/s", 0.5, "Strip speed through the gap (>= 0; a negative value is "
+                                   "taken as 0)"),
+    )
+    INPUT_LIMITS = {"x": 10.0, "v_strip": 100.0}
+    OUTPUTS = (
+        Var("F", "N", 0.0, "Roll force (load cell), opposing the piston's extension: wire to "
+                           "plant.F_load"),
+        Var("k_F", "N/m", 0.0, "dF/dx at x_F, mill and strip in series: wire to plant.k_load"),
+        Var("x_F", "m", 0.0, "Piston position F was solved at: wire to plant.x_load"),
+        Var("h", "m", 0.0, "Exit thickness (after springback)"),
+        Var("h_gap", "m", 0.0, "Thickness in the loaded gap, S + F/M"),
+        Var("eps", "1", 0.0, "Exit porosity of the coating"),
+        Var("rho_c", "kg/m3", 0.0, "Exit coating density rho_solid*(1 - eps)"),
+        Var("h_gauge", "m", 0.0, "Thickness under the gauge gauge_distance downstream"),
+        Var("tau_gauge", "s", 0.0, "Transport delay of the gauge now (time since the gauged "
+                                   "material was in the gap)"),
+        Var("S", "m", 0.0, "Unloaded roll gap gap_offset - x + ecc"),
+        Var("H", "m", 0.0, "Entry thickness of the strip at the gap"),
+        Var("w_c", "kg/m2", 0.0, "Entry coating weight of one side at the gap"),
+        Var("q", "N/m", 0.0, "Line load F/width"),
+        Var("ecc", "m", 0.0, "Backup-roll eccentricity at the gap (gap opening)"),
+        Var("s_strip", "m", 0.0, "Strip length that has passed the gap"),
+    )
+
+    def validate(self):
+        return stand.validate_parameters(self.parameter_values())
+
+    def initialize(self):
+        self.prepare()
+        self.s_strip = self.s_start
+        self._publish(0.0)
+        self.delay.reset(self.s_strip, self._time, self.h)
+        self.h_gauge, self.tau_gauge = self.h, 0.0
+
+    def prepare(self):
+        self.params = self.parameter_values()
+        self._profile = stand.coating_profile(self.params)
+        self.make_delay(self.params["gauge_distance"])
+        self._warned = False
+
+    def _publish(self, guess):
+        for name, value in stand.roll(self.x, self.s_strip, self.params, self._profile,
+                                      guess).items():
+            setattr(self, name, value)
+
+    def step(self, current_time, step_size):
+        speed = self.v_strip
+        if speed < 0.0:
+            if not self._warned:
+                self.log_warning(f"v_strip = {speed!r} < 0 taken as 0 (the strip stops)")
+                self._warned = True
+            speed = 0.0
+        self.s_strip += speed * step_size
+        self._publish(self.F)
+        end = current_time + step_size
+        if self.h == self.h and self.s_strip == self.s_strip:  # not NaN: else rolled back
+            self.delay.push(self.s_strip, end, self.h)
+            self.h_gauge = self.delay.read(self.s_strip)
+            self.tau_gauge = self.delay.delay(self.s_strip, end)
