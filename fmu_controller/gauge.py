@@ -27,8 +27,12 @@ Writes ``x_ref`` of the position controller. Three modes (``mode``):
        b'    = g_bias err,  a_s' = 2 g_ecc err sin(phi_d),  a_c' = 2 g_ecc err cos(phi_d)
 
    with ``err = r - r_hat(phi_d)`` at the angle ``phi_d`` the gauged material was rolled at. The
-   slow term ``b`` is the monitor (``g_bias`` = 0.5 1/s); the harmonic term at the backup roll's
-   revolution is the eccentricity.
+   slow term ``b`` is the monitor; the harmonic term at the backup roll's revolution is the
+   eccentricity. ``r`` depends on the piston only through model errors (``M_model``,
+   springback), so the estimate is nearly an open regression and its rates are limited by the
+   noise they let through, not by stability: ``g_bias = g_ecc`` = 1 1/s. The estimates learn
+   only once the gauge sees material rolled after the start (before, it reads the steady
+   strip threaded in before t = 0).
 
 The trap of gaugemeter AGC: a backup-roll eccentricity ``e`` opens the gap without changing the
 measured position, the force falls and the gaugemeter reads a thinner strip; the loop closes the
@@ -58,9 +62,11 @@ PARAMETERS = (
         "nonnegative"),
     Var("roll_diameter_model", "m", 0.5, "Backup-roll diameter of the eccentricity estimate",
         "positive"),
+    Var("feedforward", "1", 0.0, "AGC modes: 1 adds the set-up step of a target change to the "
+                                 "integral; 0 leaves it to the integral", "nonnegative"),
     Var("Ki_gm", "1/s", 12.0, "Integral gain of the gaugemeter loop", "nonnegative"),
-    Var("g_bias", "1/s", 0.5, "Rate of the monitor (bias) estimate", "nonnegative"),
-    Var("g_ecc", "1/s", 0.5, "Rate of the eccentricity estimate", "nonnegative"),
+    Var("g_bias", "1/s", 1.0, "Rate of the monitor (bias) estimate", "nonnegative"),
+    Var("g_ecc", "1/s", 1.0, "Rate of the eccentricity estimate", "nonnegative"),
 )
 INPUTS = (
     Var("h_ref", "m", 124e-6, "Exit-thickness target"),
@@ -81,6 +87,8 @@ STATES = (
     Var("x_agc", "m", 0.0, "Integral correction of the gap by the AGC"),
     Var("a_sin", "m", 0.0, "Eccentricity estimate, sine coefficient"),
     Var("a_cos", "m", 0.0, "Eccentricity estimate, cosine coefficient"),
+    Var("s_first", "m", 0.0, "Strip position at the start: the gauge sees rolled material "
+                             "once s_strip - gauge_distance_model passes it"),
 )
 
 
@@ -108,10 +116,13 @@ def set_up(p, h_ref) -> float:
 def reset(s, p, delay) -> None:
     """At rest: no correction yet; the buffer starts as if the strip had been steady."""
     s.x_agc = s.a_sin = s.a_cos = s.bias_hat = s.ecc_hat = 0.0
+    s.s_first = s.s_strip
     s.h_gm = gaugemeter(p, s.x, s.F_m)
     s.h_est = s.h_gm
     delay.reset(s.s_strip, 0.0, s.h_gm)
     s.x_ref = set_up(p, s.h_ref)
+    if p["mode"] != 0.0 and p["feedforward"] != 1.0:  # the integral starts from the set-up error
+        s.x_agc = s.x_ref - p["x_setup"]
 
 
 def update(s, p, delay, t, dt) -> None:
@@ -121,7 +132,7 @@ def update(s, p, delay, t, dt) -> None:
     delay.push(s.s_strip, t, s.h_gm)
     omega = 2.0 / p["roll_diameter_model"]
     correction = 0.0
-    if mode == 2.0:
+    if mode == 2.0 and s.s_strip - p["gauge_distance_model"] > s.s_first:
         phi_d = omega * (s.s_strip - p["gauge_distance_model"])
         sin_d, cos_d = math.sin(phi_d), math.cos(phi_d)
         residual = s.h_gauge - delay.read(s.s_strip)
@@ -138,4 +149,7 @@ def update(s, p, delay, t, dt) -> None:
     s.h_est = s.h_gm + correction
     if mode >= 1.0:
         s.x_agc += p["Ki_gm"] * dt * (s.h_est - s.h_ref) / -p["setup_gain"]
-    s.x_ref = set_up(p, s.h_ref) + s.x_agc
+    if mode == 0.0 or p["feedforward"] == 1.0:
+        s.x_ref = set_up(p, s.h_ref) + s.x_agc
+    else:
+        s.x_ref = p["x_setup"] + s.x_agc

@@ -8,8 +8,9 @@ the set-up position, the gauge controller on the stand's force and the PID on x_
 
 Wiring (the gap closes as the piston extends; the plant applies ``F + k_F (x - x_F)``)::
 
-    plant.x -> stand.x, controller.x, gauge.x        stand.F   -> plant.F_load, gauge.F_m
+    plant.x -> stand.x, controller.x                stand.F   -> plant.F_load, gauge.F_m
     plant.xdot -> controller.xdot                    stand.k_F -> plant.k_load
+    stand.x_F -> gauge.x (the position F was solved at: a consistent pair)
     plant.p_L  -> controller.p_L                     stand.x_F -> plant.x_load
     controller.v -> plant.v                          stand.h_gauge -> gauge.h_gauge
     gauge.x_ref -> controller.x_ref                  stand.s_strip -> gauge.s_strip
@@ -29,13 +30,13 @@ from orchestrator.system import System
 
 STAND_FMUS = ("AgcPlant", "PidController", "RollStand", "GaugeController", "ForceController")
 #: the PID's reference prefilter in the stand: fast enough for the gauge loop (default 10 rad/s)
-PID_START = {"ref_omega": 60.0}
+PID_START = {"ref_omega": 100.0}
 FIXED_GAP_WIRING = (
     ("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
     ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v"),
     ("plant.x", "stand.x"), ("stand.F", "plant.F_load"), ("stand.k_F", "plant.k_load"),
     ("stand.x_F", "plant.x_load"),
-    ("stand.F", "gauge.F_m"), ("plant.x", "gauge.x"), ("stand.h_gauge", "gauge.h_gauge"),
+    ("stand.F", "gauge.F_m"), ("stand.x_F", "gauge.x"), ("stand.h_gauge", "gauge.h_gauge"),
     ("stand.s_strip", "gauge.s_strip"), ("gauge.x_ref", "controller.x_ref"),
 )
 FORCE_WIRING = (
