@@ -44,6 +44,7 @@ SOURCES = {
     "eps_0": "assumed: 0.45-0.55 after drying, the usual range before calendering",
     "eps_min": "assumed, in the range of Meyer et al.'s fits (about 0.1-0.25)",
     "gamma_c": "assumed, in the range of Meyer et al.'s fits (several hundred to about 1000 N/mm)",
+    "sides": "assumed: coated on both sides, as in cell production",
     "rho_solid": "graphite 2.26 g/cm3, NMC 4.7-4.8 g/cm3 (material data) mixed with binder and "
                  "carbon black by mass; the mix is assumed",
     "M, gap_offset, width": "assumed: a pilot calender of 5 kN/um, 300 mm coated width",
