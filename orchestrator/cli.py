@@ -28,7 +28,7 @@ from orchestrator import build as builder
 from orchestrator.fmi import CosimError, close_matches
 
 #: modules that register further subcommands; skipped when they do not exist
-PLUGINS = ("orchestrator.sweep", "orchestrator.report")
+PLUGINS = ("orchestrator.sweep", "orchestrator.report", "orchestrator.mill_report")
 LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_controller.backstepping",
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
@@ -224,6 +224,8 @@ def _(parser):
 def _compare(args):
     from orchestrator import metrics, plots
 
+    if _is_coil(args.scenario):
+        return _compare_coil(args)
     check_experiment(args, list(builder.CONTROLLERS))
     fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
     out = Path(args.output_dir or Path("results") / args.scenario)
@@ -240,6 +242,19 @@ def _compare(args):
     (out / "metrics.json").write_text(metrics.to_json(table))
     print(metrics.to_markdown(table), end="")
     print(f"wrote {out}/: 3 CSVs, {figure.name}, metrics.md, metrics.json", file=sys.stderr)
+
+
+def _is_coil(name) -> bool:
+    from orchestrator.coil import COILS
+
+    return name in COILS
+
+
+def _compare_coil(args):
+    """A coil of the roll stand: its four modes side by side (orchestrator.mill_report)."""
+    from orchestrator.mill_report import compare_command
+
+    return compare_command(args)
 
 
 @_compare.configure
