@@ -276,6 +276,10 @@ def _scenarios(args):
 def _export_ssp(args):
     from orchestrator import scenario as scenarios, ssp
 
+    if args.stand:
+        return _export_stand_ssp(args)
+    if not args.controller:
+        raise CosimError("export-ssp needs --controller (or --stand COIL for the roll stand)")
     s = scenarios.load(args.scenario) if args.scenario else None
     sets = parse_set(args.set)
     gain_set(args.controller, args.gains)
@@ -292,9 +296,28 @@ def _export_ssp(args):
     print(path)
 
 
+def _export_stand_ssp(args):
+    """The whole roll stand of a coil as one SSP (orchestrator.mill.stand_ssp)."""
+    from orchestrator import coil, mill
+    from orchestrator.mill_report import ensure_stand_fmus
+
+    if args.stand not in coil.COILS:
+        raise CosimError(f"unknown coil {args.stand!r}{close_matches(args.stand, coil.COILS)}; "
+                         f"known: {', '.join(coil.COILS)}")
+    print(mill.stand_ssp(ensure_stand_fmus(args.fmus), coil.COILS[args.stand], args.mode,
+                         args.output))
+
+
 @_export_ssp.configure
 def _(parser):
-    parser.add_argument("--controller", required=True, choices=tuple(builder.CONTROLLERS))
+    parser.add_argument("--controller", choices=tuple(builder.CONTROLLERS), default=None,
+                        help="the position controller of the plant + controller loop")
+    parser.add_argument("--stand", default=None, metavar="COIL",
+                        help="export the whole roll stand of this coil instead (plant, PID, "
+                             "stand, gauge controller; or the force loop with --mode force)")
+    parser.add_argument("--mode", default="monitor", choices=("position", "gaugemeter",
+                                                              "monitor", "force"),
+                        help="with --stand: the mode of the stand (default monitor)")
     parser.add_argument("--output", type=Path, required=True, help="the .ssp file")
     parser.add_argument("--fmus", type=Path, default=None)
     parser.add_argument("--scenario", default=None,

@@ -177,3 +177,30 @@ def quiet(coil: dict) -> dict:
     """``coil`` without the coating-weight variation and the eccentricity (clean step)."""
     stand = {**coil["stand"], "cw_amplitude": 0.0, "ecc_amplitude": 0.0}
     return {**coil, "stand": stand}
+
+
+def consistent_starts(system: System, coil: dict, mode: str) -> dict:
+    """Start values of every connected input: the outputs its source has after initialisation.
+
+    A host that does not pass values during initialisation ("plain init": libcosim, ecos)
+    then starts from the same consistent point as the project's master: the stand on the
+    set-up position, the plant on the stand's force and stiffness, the PID on the gauge's x_ref.
+    """
+    inputs, _, _ = run_inputs(coil, mode, stepped_speed=True)
+    order = [c for c in ("controller", "force", "gauge", "stand", "plant") if c in system.components]
+    first = system.run(coil["step_size"], coil["step_size"], inputs=inputs, order=order,
+                       progress=False)
+    return {target: float(first[source][0]) for source, target in system.connections}
+
+
+def stand_ssp(fmu_dir, coil: dict, mode: str, path, coupling_note: str = "") -> Path:
+    """Export the stand of ``coil`` in ``mode`` as one SSP: every FMU, its start values and the
+    coil's initial inputs (the SSP has no timed events: the target change and the speed ramp are
+    left out, the coil runs at its initial speed and target)."""
+    from orchestrator import ssp
+
+    system = stand_system(fmu_dir, coil, mode)
+    inputs, _, _ = run_inputs(coil, mode, stepped_speed=True)
+    starts = {**consistent_starts(system, coil, mode), **inputs}
+    return ssp.export_ssp(system, path, name=f"RollStand_{mode}", stop_time=coil["stop_time"],
+                          step_size=coil["step_size"], inputs=starts)
