@@ -1,0 +1,41 @@
+"""orchestrator.mill_report: ``agc-cosim compare --scenario coil-...`` and its files."""
+import json
+
+import pytest
+
+from conftest import require_fmu
+from orchestrator import cli, coil, mill
+
+
+@pytest.fixture
+def short_coil(monkeypatch):
+    short = {**coil.COILS["coil-30"], "stop_time": 3.0, "t_change": 2.5, "t_settle": 1.0,
+             "speed": [(0.0, 0.5)]}
+    monkeypatch.setitem(coil.COILS, "coil-short", short)
+    return "coil-short"
+
+
+def test_compare_shows_the_four_modes_side_by_side(fmu_dir, short_coil, tmp_path, capsys):
+    for name in mill.STAND_FMUS:
+        require_fmu(fmu_dir, name)
+    code = cli.main(["compare", "--scenario", short_coil, "--fmus", str(fmu_dir),
+                     "--output-dir", str(tmp_path)])
+    assert code == 0
+    table = capsys.readouterr().out
+    for mode in coil.MODES:
+        assert f"| {mode} |" in table
+        assert (tmp_path / f"{short_coil}-{mode}.csv").is_file()
+    figures = json.loads((tmp_path / "metrics.json").read_text())
+    assert figures["force"]["F_max_dev_pct"] < figures["position"]["F_max_dev_pct"]
+    assert (tmp_path / f"{short_coil}.png").stat().st_size > 10_000
+
+
+def test_export_ssp_of_an_unknown_coil_is_one_line(capsys):
+    assert cli.main(["export-ssp", "--stand", "coil-3O", "--output", "x.ssp"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown coil" in err and "coil-30" in err and "Traceback" not in err
+
+
+def test_export_ssp_needs_a_controller_or_a_stand(capsys):
+    assert cli.main(["export-ssp", "--output", "x.ssp"]) == 2
+    assert "--controller" in capsys.readouterr().err
