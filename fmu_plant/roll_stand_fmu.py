@@ -63,9 +63,9 @@ class RollStand(Fmi2Slave):
         self._warned = False
 
     def _publish(self, guess):
-        for name, value in stand.roll(self.x, self.s_strip, self.params, self._profile,
-                                      guess).items():
-            setattr(self, name, value)
+        (self.F, self.k_F, self.x_F, self.h, self.h_gap, self.eps, self.rho_c, self.S, self.H,
+         self.w_c, self.q, self.ecc) = stand.roll(self.x, self.s_strip, self.params,
+                                                  self._profile, guess)
 
     def step(self, current_time, step_size):
         speed = self.v_strip

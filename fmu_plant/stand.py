@@ -173,16 +173,14 @@ def solve_force(S, s_c, p, guess=0.0):
             low = F
         else:
             high = F
-        dg = inv_M - slope
-        step = g / dg
-        new = F - step
+        new = F - g / (inv_M - slope)
         if not low <= new <= high:
             new = 0.5 * (low + high)
-        if abs(new - F) <= 1e-15 * high or high - low <= 1e-15 * high:
-            F = new
-            break
+        converged = abs(new - F) <= 1e-15 * high or high - low <= 1e-15 * high
         F = new
-    h_mat, slope = material_thickness(F, s_c, p)
+        if converged:
+            break
+    # the slope of the last evaluation: F moved by ~1e-15 relative since, far below its accuracy
     return F, S + F * inv_M, 1.0 / (inv_M - slope)
 
 
@@ -234,15 +232,25 @@ def solid_at(s, p, profile) -> float:
     return solid_thickness(p) * (1.0 + p["cw_amplitude"] * w)
 
 
-def roll(x, s, p, profile, guess=0.0) -> dict:
-    """Everything the stand outputs at piston position ``x`` and strip position ``s``."""
+#: the outputs of :func:`roll`, in order (the FMU's output names)
+ROLL_OUTPUTS = ("F", "k_F", "x_F", "h", "h_gap", "eps", "rho_c", "S", "H", "w_c", "q", "ecc")
+
+
+def roll(x, s, p, profile, guess=0.0) -> tuple:
+    """Everything the stand outputs at piston position ``x`` and strip position ``s``, as a
+    tuple in the order of :data:`ROLL_OUTPUTS` (a tuple: this runs every communication step)."""
     ecc = eccentricity(s, p)
     S = p["gap_offset"] - x + ecc
     s_c = solid_at(s, p, profile)
     F, h_gap, k_F = solve_force(S, s_c, p, guess)
     h, eps, rho_c = exit_state(F, h_gap, s_c, p)
-    return dict(F=F, k_F=k_F, x_F=x, h=h, h_gap=h_gap, eps=eps, rho_c=rho_c, S=S,
-                H=entry_thickness(s_c, p), w_c=p["rho_solid"] * s_c, q=F / p["width"], ecc=ecc)
+    return (F, k_F, x, h, h_gap, eps, rho_c, S, entry_thickness(s_c, p), p["rho_solid"] * s_c,
+            F / p["width"], ecc)
+
+
+def roll_dict(x, s, p, profile, guess=0.0) -> dict:
+    """:func:`roll` as ``{name: value}``."""
+    return dict(zip(ROLL_OUTPUTS, roll(x, s, p, profile, guess)))
 
 
 def setup_point(h_target, p):

@@ -91,8 +91,9 @@ def stand_system(fmu_dir, coil: dict, mode: str, stand_start: dict | None = None
 def run_inputs(coil: dict, mode: str, stepped_speed: bool = False):
     """``(inputs, events, input_functions)`` of a coil run in ``mode``.
 
-    The strip speed is an input function (linear ramps); ``stepped_speed`` gives it as events
-    at each point instead, as a host without input functions (an SSP run) sees it.
+    The strip speed's ramps are events at every step of the ramp (the value an input function
+    would give there, without its cost on every other step); ``stepped_speed`` steps it to each
+    point's value at once instead (what an SSP host sees without timed events).
     """
     s = setup(coil)
     inputs = {"stand.v_strip": coil["speed"][0][1]}
@@ -102,12 +103,14 @@ def run_inputs(coil: dict, mode: str, stepped_speed: bool = False):
     else:
         inputs["gauge.h_ref"] = coil["h_target"]
         events.append((coil["t_change"], "gauge.h_ref", coil["h_change"]))
-    functions = {}
-    if stepped_speed:
-        events += [(t, "stand.v_strip", v) for t, v in coil["speed"][1:]]
-    elif len(coil["speed"]) > 1:
-        functions["stand.v_strip"] = lambda t: coils.speed_at(coil, t)
-    return inputs, events, functions
+    h = coil["step_size"]
+    for (t0, v0), (t1, v1) in zip(coil["speed"], coil["speed"][1:]):
+        if stepped_speed or v0 == v1:
+            events.append((t1, "stand.v_strip", v1))
+            continue
+        for k in range(int(round(t0 / h)), int(round(t1 / h)) + 1):
+            events.append((k * h, "stand.v_strip", coils.speed_at(coil, k * h)))
+    return inputs, events, {}
 
 
 def run_coil(fmu_dir, coil: dict, mode: str, coupling: str = "gauss-seidel",

@@ -58,7 +58,7 @@ def simulate(x_ref, duration, stand_params, coupling="stand-first", dt=1e-3, exc
     sub = int(round(dt / exchange))
     state = (x0, 0.0, F0 / plant_p["A_c"], 0.0)
     s_strip = 0.0
-    solved = stand.roll(x0, s_strip, stand_params, profile)
+    solved = stand.roll_dict(x0, s_strip, stand_params, profile)
     ctrl = SimpleNamespace()
     pid.reset(ctrl, ctrl_p, x_ref, x0, 0.0, state[2])
     times, xs, forces = [0.0], [x0], [solved["F"]]
@@ -67,7 +67,7 @@ def simulate(x_ref, duration, stand_params, coupling="stand-first", dt=1e-3, exc
         for _ in range(sub):
             s_next = s_strip + speed * exchange
             if coupling == "stand-first":
-                solved = stand.roll(state[0], s_next, stand_params, profile, solved["F"])
+                solved = stand.roll_dict(state[0], s_next, stand_params, profile, solved["F"])
             load = (solved["F"], solved["k_F"], solved["x_F"])
             if coupling == "lagged":
                 load = (solved["F"], 0.0, 0.0)
@@ -76,7 +76,7 @@ def simulate(x_ref, duration, stand_params, coupling="stand-first", dt=1e-3, exc
             except OverflowError:  # diverged (the lagged coupling): stop the record here
                 return np.array(times), np.array(xs), np.array(forces)
             if coupling in ("plant-first", "jacobi", "lagged"):
-                solved = stand.roll(state[0], s_next, stand_params, profile, solved["F"])
+                solved = stand.roll_dict(state[0], s_next, stand_params, profile, solved["F"])
             s_strip = s_next
         times.append((k + 1) * dt)
         xs.append(state[0])

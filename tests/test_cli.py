@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, require_fmu
-from orchestrator import cli, ssp
+from orchestrator import build, cli, ssp
 from orchestrator.build import CONTROLLERS, PLANT
 from orchestrator.results import read_csv
 
@@ -116,7 +116,7 @@ def test_build(capsys, tmp_path):
     code, out, _ = agc(capsys, "build", "--out", tmp_path)
     assert code == 0
     assert sorted(Path(line).name for line in out.split()) == sorted(
-        f"{n}.fmu" for n in [PLANT, *CONTROLLERS.values()])
+        f"{n}.fmu" for n in build.FMUS)  # the registry: plant, controllers, the stand's FMUs
 
 
 def test_subcommands_can_be_added(capsys):

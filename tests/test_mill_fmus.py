@@ -40,7 +40,7 @@ def test_stand_outputs_follow_the_physics_and_the_gauge_lags_by_the_distance(pat
         h.set(x=x)
         assert h.step(1e-3) == 0
         s = h.get("s_strip")
-        expected = stand.roll(x, s, p, stand.coating_profile(p))
+        expected = stand.roll_dict(x, s, p, stand.coating_profile(p))
         F, k_F, x_F, h_out = h.get("F", "k_F", "x_F", "h")
         assert (F, k_F, x_F) == pytest.approx((expected["F"], expected["k_F"], x), rel=1e-12)
         history.append((s, h_out))

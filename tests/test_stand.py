@@ -83,8 +83,8 @@ def test_the_linearised_load_misses_only_a_second_order_term():
 
 def test_gaugemeter_relation_and_gap_sign():
     profile = stand.coating_profile(P)
-    a = stand.roll(1.0e-3, 0.0, P, profile)
-    b = stand.roll(1.001e-3, 0.0, P, profile)
+    a = stand.roll_dict(1.0e-3, 0.0, P, profile)
+    b = stand.roll_dict(1.001e-3, 0.0, P, profile)
     assert a["S"] == pytest.approx(P["gap_offset"] - 1.0e-3)
     assert a["h_gap"] == pytest.approx(a["S"] + a["F"] / P["M"], rel=1e-14)
     assert b["F"] > a["F"] and b["h"] < a["h"]  # extending closes the gap
@@ -92,10 +92,10 @@ def test_gaugemeter_relation_and_gap_sign():
 
 def test_setup_point_gives_the_target_on_the_nominal_strip():
     x, F, gain = stand.setup_point(124e-6, P)
-    r = stand.roll(x, 0.0, P, stand.coating_profile(P))
+    r = stand.roll_dict(x, 0.0, P, stand.coating_profile(P))
     assert r["h"] == pytest.approx(124e-6, rel=1e-12) and r["F"] == pytest.approx(F, rel=1e-10)
     dx = 1e-9
-    h2 = stand.roll(x + dx, 0.0, P, stand.coating_profile(P))["h"]
+    h2 = stand.roll_dict(x + dx, 0.0, P, stand.coating_profile(P))["h"]
     assert gain == pytest.approx((h2 - r["h"]) / dx, rel=1e-5)
     with pytest.raises(ValueError):
         stand.setup_point(1.0, P)
