@@ -61,10 +61,11 @@ def test_libcosim_runs_the_stand_and_rolls_the_target(archive, fmu_dir):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "libcosim passes the outputs it reads in initialization mode, where AgcPlant (and every "
-    "GuardedSlave FMU) still holds its declared start values (x = 0, F = 0): the plant's first "
-    "step runs without the roll force and the runs differ by about 50 nm at 1.5 s. Needs the "
-    "outputs computed at fmi2EnterInitializationMode in fmu_common/slave.py (not this branch's)"))
+    "libcosim passes the outputs it reads in initialization mode; AgcPlant and PidController "
+    "(GuardedSlave) compute theirs only at fmi2ExitInitializationMode, so there they read 0: "
+    "the plant's first step runs without the roll force (about 50 nm apart at 1.5 s). The "
+    "stand's FMUs compute them when read (fmu_common.initial_outputs); the same get_real in "
+    "fmu_common/slave.py (not this branch's to edit) makes the runs agree to 1e-14, checked"))
 def test_libcosim_runs_it_like_the_project_master(archive, fmu_dir):
     theirs = run_in_libcosim(archive, fmu_dir)
     system = mill.stand_system(fmu_dir, COIL, "monitor")
