@@ -1,8 +1,12 @@
-"""The whole roll stand as one SSP: exported, schema-valid, and run by libcosim with a plain
-init, giving the project master's Jacobi result (the coupling libcosim's fixed-step algorithm
-uses) within 1e-9 relative.
+"""The whole roll stand as one SSP: exported, schema-valid, run by libcosim and by ecos (if
+``ecospy`` is installed; a non-Python host, libpython preloaded) with a plain init, and compared
+with the project master's Jacobi run (the coupling of both hosts' fixed-step algorithms) within
+1e-9 relative: xfail until GuardedSlave computes outputs read in initialization mode (the
+reason is in INIT_OUTPUTS; with that change both agree to the last digit).
 
-The SSP holds no timed events: the coil runs at its initial speed and thickness target.
+The SSP holds no timed events: the coil runs at its initial speed and thickness target. ecos
+applies parameter sets by name across components, so its copy names every component's set
+"initial" (orchestrator.ssp names them per component).
 """
 import pytest
 
@@ -60,24 +64,86 @@ def test_libcosim_runs_the_stand_and_rolls_the_target(archive, fmu_dir):
     assert abs(theirs[("plant", "x")] - mill.setup(COIL)["x"]) < 20e-6
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "libcosim passes the outputs it reads in initialization mode; AgcPlant and PidController "
+INIT_OUTPUTS = (
+    "the host passes the outputs it reads in initialization mode; AgcPlant and PidController "
     "(GuardedSlave) compute theirs only at fmi2ExitInitializationMode, so there they read 0: "
     "the plant's first step runs without the roll force (about 50 nm apart at 1.5 s). The "
     "stand's FMUs compute them when read (fmu_common.initial_outputs); the same get_real in "
-    "fmu_common/slave.py (not this branch's to edit) makes the runs agree to 1e-14, checked"))
-def test_libcosim_runs_it_like_the_project_master(archive, fmu_dir):
-    theirs = run_in_libcosim(archive, fmu_dir)
+    "fmu_common/slave.py (not this branch's to edit) makes libcosim and ecos agree with the "
+    "project master to the last digit, checked")
+
+
+@pytest.fixture(scope="module")
+def master_jacobi(fmu_dir):
+    """The same stand through the project's master, Jacobi, from the SSP's start values."""
     system = mill.stand_system(fmu_dir, COIL, "monitor")
     inputs, _, _ = mill.run_inputs(COIL, "monitor", stepped_speed=True)
     starts = {**mill.consistent_starts(system, COIL, "monitor"), **inputs}
-    external = {k: v for k, v in starts.items() if k in inputs}
     for qualified, value in starts.items():
         if qualified not in inputs:
             system.set_start(qualified, value)
-    ours = system.run(COIL["stop_time"], COIL["step_size"], inputs=external, coupling="jacobi",
+    ours = system.run(COIL["stop_time"], COIL["step_size"], inputs=inputs, coupling="jacobi",
                       order=["controller", "gauge", "stand", "plant"], progress=False)
-    for (instance, name), value in theirs.items():
-        mine = float(ours[f"{instance}.{name}"][-1])
-        print(f"{instance}.{name}: libcosim {value!r}, project master {mine!r}")
-        assert value == pytest.approx(mine, rel=1e-9, abs=1e-15), f"{instance}.{name}"
+    return {f"{i}.{n}": float(ours[f"{i}.{n}"][-1]) for i, n in COMPARED}
+
+
+def same(theirs, ours):
+    for name, value in theirs.items():
+        print(f"{name}: host {value!r}, project master {ours[name]!r}")
+        assert value == pytest.approx(ours[name], rel=1e-9, abs=1e-15), name
+
+
+@pytest.mark.xfail(strict=True, reason=INIT_OUTPUTS)
+def test_libcosim_runs_it_like_the_project_master(archive, fmu_dir, master_jacobi):
+    theirs = run_in_libcosim(archive, fmu_dir)
+    same({f"{i}.{n}": v for (i, n), v in theirs.items()}, master_jacobi)
+
+
+ECOS_RUN = r'''
+import json, re, sys, zipfile
+from ecospy import EcosSimulation
+src, dst, stop = sys.argv[1], sys.argv[2], float(sys.argv[3])
+with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w") as b:
+    for n in a.namelist():
+        data = a.read(n)
+        if n.endswith(".ssv"):  # ecos applies parameter sets by name: one name for all
+            data = re.sub(rb'(<ssv:ParameterSet[^>]*name=")[^"]*"', rb'\1initial"', data)
+        b.writestr(n, data)
+sim = EcosSimulation(step_size=1e-3, ssp_path=dst)
+sim.init(parameter_set="initial")
+sim.step_until(stop)
+print(json.dumps({f"{i}.{n}": sim.get_real(f"{i}::{n}") for i, n in json.loads(sys.argv[4])}))
+sim.terminate()
+'''
+
+
+@pytest.fixture(scope="module")
+def ecos_run(archive, tmp_path_factory):
+    """The stand SSP in ecos (a non-Python host: libpython preloaded), final values."""
+    pytest.importorskip("ecospy", reason="ecos check: pip install ecospy")
+    import json
+    import os
+    import subprocess
+    import sys
+    import sysconfig
+    from pathlib import Path
+
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    env = {"PATH": f"{Path(sys.executable).parent}{os.pathsep}/usr/bin{os.pathsep}/bin",
+           "LD_PRELOAD": str(libpython)}
+    renamed = tmp_path_factory.mktemp("ecos") / "stand-ecos.ssp"
+    done = subprocess.run([sys.executable, "-c", ECOS_RUN, str(archive), str(renamed),
+                           str(COIL["stop_time"]), json.dumps(COMPARED)],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_ecos_runs_the_stand_and_rolls_the_target(ecos_run):
+    assert abs(ecos_run["stand.h"] - COIL["h_target"]) < 2e-6
+    assert abs(ecos_run["plant.x"] - mill.setup(COIL)["x"]) < 20e-6
+
+
+@pytest.mark.xfail(strict=True, reason=INIT_OUTPUTS)
+def test_ecos_runs_it_like_the_project_master(ecos_run, master_jacobi):
+    same(ecos_run, master_jacobi)
