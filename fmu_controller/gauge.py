@@ -12,10 +12,14 @@ Writes ``x_ref`` of the position controller. Three modes (``mode``):
        h_gm = gap_offset_model - x + F_m / M_model
 
    and an integral loop drives it to the target, ``x_agc' = Ki_gm (h_est - h_ref) / (-G)``,
-   ``x_ref = x_setup + (h_ref - h_setup)/G + x_agc``. Dividing by ``-G`` makes the loop gain
-   ``Ki_gm`` [1/s] whatever the strip stiffness; the set-up term is the feed-forward of a target
-   change, so the integrator only corrects. ``Ki_gm`` = 12 1/s sits well inside the position
-   loop (PID at about 67 1/s behind its reference prefilter, set to 60 rad/s in the stand).
+   ``x_ref = x_setup + x_agc`` (``x_agc`` starts at the set-up step of the initial target).
+   Dividing by ``-G`` makes the loop gain ``Ki_gm`` [1/s] whatever the strip stiffness.
+   ``Ki_gm`` = 12 1/s sits well inside the position loop (PID crossover about 67 1/s, behind
+   its reference prefilter, set to 100 rad/s in the stand): 25 1/s overshoots a target change
+   by 1.2 um, 40 1/s is unstable, 15 1/s gives 0.47 um (coil-30, measured). With
+   ``feedforward = 1`` a target change also steps ``x_ref`` by the set-up model,
+   ``(h_ref - h_setup)/G``; together with the integral that double action overshoots (1.7 um
+   on coil-30), so it is off by default.
 2. **gaugemeter + monitor AGC**: the gauge ``L`` downstream reads the thickness rolled one
    transport delay ago. A Smith predictor: the controller keeps its own gaugemeter estimate in a
    buffer keyed by strip position (:class:`fmu_common.delay.MaterialDelay`, exact for any speed),

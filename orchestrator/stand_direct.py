@@ -16,7 +16,7 @@ and only the curvature is lagged::
     F(x) - F(x_F) - k_F (x - x_F) = F''(x_F) (x - x_F)^2 / 2
 
 With ``|x - x_F|`` the motion over one or two steps (micrometres at most), this is a fraction
-``F'' dx / (2 k_F)`` of the linear term: 1e-3 for 1 um on the graphite anode, so it is stable and
+``F'' dx / (2 k_F)`` of the linear term: 2e-3 for 1 um on the graphite anode, so it is stable and
 exact to second order in any order of the exchange:
 
 * ``stand-first`` (Gauss-Seidel, stand before plant): the stand solves at ``x_k``, the plant
