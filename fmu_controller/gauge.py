@@ -19,7 +19,7 @@ Writes ``x_ref`` of the position controller. Three modes (``mode``):
    by 1.2 um, 40 1/s is unstable, 15 1/s gives 0.47 um (coil-30, measured). With
    ``feedforward = 1`` a target change also steps ``x_ref`` by the set-up model,
    ``(h_ref - h_setup)/G``; together with the integral that double action overshoots (1.7 um
-   on coil-30), so it is off by default.
+   on coil-30 with Ki_gm = 25 1/s), so it is off by default.
 2. **gaugemeter + monitor AGC**: the gauge ``L`` downstream reads the thickness rolled one
    transport delay ago. A Smith predictor: the controller keeps its own gaugemeter estimate in a
    buffer keyed by strip position (:class:`fmu_common.delay.MaterialDelay`, exact for any speed),
