@@ -30,7 +30,7 @@ from orchestrator.fmi import CosimError, close_matches
 from orchestrator.system import check_grid
 
 #: modules that register further subcommands; skipped when they do not exist
-PLUGINS = ("orchestrator.sweep", "orchestrator.report")
+PLUGINS = ("orchestrator.sweep", "orchestrator.report", "orchestrator.mill_report")
 LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_controller.backstepping",
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
@@ -215,6 +215,8 @@ def _(parser):
 def _compare(args):
     from orchestrator import metrics, plots
 
+    if _is_coil(args.scenario):
+        return _compare_coil(args)
     check_experiment(args, list(builder.CONTROLLERS))
     fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
     out = Path(args.output_dir or Path("results") / args.scenario)
@@ -231,6 +233,19 @@ def _compare(args):
     (out / "metrics.json").write_text(metrics.to_json(table))
     print(metrics.to_markdown(table), end="")
     print(f"wrote {out}/: 3 CSVs, {figure.name}, metrics.md, metrics.json", file=sys.stderr)
+
+
+def _is_coil(name) -> bool:
+    from orchestrator.coil import COILS
+
+    return name in COILS
+
+
+def _compare_coil(args):
+    """A coil of the roll stand: its four modes side by side (orchestrator.mill_report)."""
+    from orchestrator.mill_report import compare_command
+
+    return compare_command(args)
 
 
 @_compare.configure
@@ -252,6 +267,10 @@ def _scenarios(args):
 def _export_ssp(args):
     from orchestrator import checks, scenario as scenarios, ssp
 
+    if args.stand:
+        return _export_stand_ssp(args)
+    if not args.controller:
+        raise CosimError("export-ssp needs --controller (or --stand COIL for the roll stand)")
     output = checks.output_path(args.output, ".ssp")
     s = scenarios.load(args.scenario) if args.scenario else None
     if s is not None:
@@ -277,9 +296,28 @@ def _export_ssp(args):
               file=sys.stderr)
 
 
+def _export_stand_ssp(args):
+    """The whole roll stand of a coil as one SSP (orchestrator.mill.stand_ssp)."""
+    from orchestrator import checks, coil, mill
+    from orchestrator.mill_report import ensure_stand_fmus
+
+    if args.stand not in coil.COILS:
+        raise CosimError(f"unknown coil {args.stand!r}{close_matches(args.stand, coil.COILS)}; "
+                         f"known: {', '.join(coil.COILS)}")
+    print(mill.stand_ssp(ensure_stand_fmus(args.fmus), coil.COILS[args.stand], args.mode,
+                         checks.output_path(args.output, ".ssp")))
+
+
 @_export_ssp.configure
 def _(parser):
-    parser.add_argument("--controller", required=True, choices=tuple(builder.CONTROLLERS))
+    parser.add_argument("--controller", choices=tuple(builder.CONTROLLERS), default=None,
+                        help="the position controller of the plant + controller loop")
+    parser.add_argument("--stand", default=None, metavar="COIL",
+                        help="export the whole roll stand of this coil instead (plant, PID, "
+                             "stand, gauge controller; or the force loop with --mode force)")
+    parser.add_argument("--mode", default="monitor", choices=("position", "gaugemeter",
+                                                              "monitor", "force"),
+                        help="with --stand: the mode of the stand (default monitor)")
     parser.add_argument("--output", type=Path, required=True, help="the .ssp file")
     parser.add_argument("--fmus", type=Path, default=None)
     parser.add_argument("--scenario", default=None,
