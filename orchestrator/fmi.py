@@ -1,11 +1,13 @@
-"""A thin layer over fmpy's ``FMU2Slave``: one FMI 2.0 Co-Simulation instance.
+"""A thin layer over fmpy's ``FMU2Slave`` and ``FMU3Slave``: one Co-Simulation instance.
 
 :class:`Fmu` loads and instantiates an FMU, resolves variable names to value references once
 (unknown names are refused with the closest matches), routes the FMU's log messages to a Python
 :mod:`logging` logger named ``fmu.<instance>`` and keeps the last ones for error reports. The
 master loop uses :meth:`Fmu.fast_calls`: the raw ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal``
 entry points with untyped pointer arguments, so one call costs one ctypes transition and no list
-conversion; the caller checks the returned status.
+conversion; the caller checks the returned status. An FMI 3.0 FMU is driven the same way: the
+version is read from its modelDescription, its ``Float64`` variables are the Reals of the master,
+and its ``fmi3SetFloat64``/``fmi3DoStep``/``fmi3GetFloat64`` are given the FMI 2 call shapes.
 
 Any failure is a :class:`CosimError`, the one exception class of the orchestrator.
 """
@@ -25,6 +27,7 @@ from pathlib import Path
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: FMI status -> logging level of the FMU's messages
@@ -35,6 +38,14 @@ _GET_SET_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
                                  ctypes.c_void_p)
 _DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                             ctypes.c_int)
+#: FMI 3: fmi3Get/SetFloat64 also take nValues, fmi3DoStep returns its flags through pointers
+_GET_SET_FLOAT64 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+                                    ctypes.c_size_t, ctypes.c_void_p, ctypes.c_size_t)
+_DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                             ctypes.c_bool, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                             ctypes.c_void_p)
+#: fmpy's variable types that the master treats as Real (FMI 2 Real, FMI 3 Float64)
+REAL_TYPES = ("Real", "Float64")
 
 
 #: live instances by name: pythonfmu 0.7.0 sends every FMU's messages through the callbacks of
@@ -102,8 +113,13 @@ def close_matches(name: str, candidates) -> str:
     return f" (did you mean {', '.join(matches)}?)" if matches else ""
 
 
+def is_real(variable) -> bool:
+    """True for an fmpy variable the master reads and writes as a double."""
+    return variable.type in REAL_TYPES
+
+
 class Fmu:
-    """One instance ``name`` of the FMI 2.0 Co-Simulation FMU at ``path``.
+    """One instance ``name`` of the FMI 2.0 or 3.0 Co-Simulation FMU at ``path``.
 
     Parameters
     ----------
@@ -124,20 +140,35 @@ class Fmu:
             self.description = read_model_description(str(self.path))
         except Exception as error:  # fmpy raises plain exceptions on a broken archive
             raise CosimError(f"{name}: cannot read {self.path}: {error}") from error
-        if self.description.fmiVersion != "2.0" or self.description.coSimulation is None:
-            raise CosimError(f"{name}: {self.path.name} is not an FMI 2.0 Co-Simulation FMU")
+        version = self.description.fmiVersion
+        if version not in ("2.0", "3.0") or self.description.coSimulation is None:
+            raise CosimError(f"{name}: {self.path.name} is not an FMI 2.0 or 3.0 Co-Simulation "
+                             "FMU")
+        #: "fmi2" or "fmi3", the prefix of the FMI calls
+        self.api = "fmi3" if version == "3.0" else "fmi2"
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.logger = logging.getLogger(f"fmu.{name}")
         self.recent_log: deque[str] = deque(maxlen=keep_log)
         self._slave = None
         self._unzipdir = _extracted(self.path)
         _INSTANCES[name] = self
-        self._callbacks = _callbacks()
+        kwargs = dict(guid=self.description.guid, unzipDirectory=self._unzipdir,
+                      modelIdentifier=self.description.coSimulation.modelIdentifier,
+                      instanceName=name)
         try:
-            self._slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipdir,
-                                    modelIdentifier=self.description.coSimulation.modelIdentifier,
-                                    instanceName=name)
-            self._slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+            if self.api == "fmi3":  # one logger per instance: FMI 3 messages carry no name
+                me = weakref.ref(self)
+
+                def on_message(env, status, category, message):
+                    fmu = me()
+                    if fmu is not None:
+                        fmu._log(status, message.decode("utf-8", "replace") if message else "")
+                self._slave = FMU3Slave(**kwargs)
+                self._slave.instantiate(loggingOn=True, logMessage=on_message)
+            else:
+                self._callbacks = _callbacks()
+                self._slave = FMU2Slave(**kwargs)
+                self._slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as error:
             self.close()
             raise CosimError(f"{name}: cannot instantiate {self.path.name}: {error}") from error
@@ -174,22 +205,15 @@ class Fmu:
     def names(self, causality: str, type_: str | None = "Real") -> list[str]:
         """Names of the variables of ``causality`` (and ``type_``), in model order."""
         return [v.name for v in self.description.modelVariables
-                if v.causality == causality and (type_ is None or v.type == type_)]
+                if v.causality == causality and (type_ is None or v.type == type_
+                                                 or type_ == "Real" and is_real(v))]
 
     def set(self, name: str, value) -> None:
         """Set one variable by name, with the call of its type (Real, Integer, Boolean, String)."""
         var = self.variable(name)
-        s = self._slave
+        setter, convert = self._accessors(var.type)[1:]
         try:
-            if var.type == "Real":
-                value = float(value)
-                s.setReal([var.valueReference], [value])
-            elif var.type in ("Integer", "Enumeration"):
-                s.setInteger([var.valueReference], [int(value)])
-            elif var.type == "Boolean":
-                s.setBoolean([var.valueReference], [bool(value)])
-            else:
-                s.setString([var.valueReference], [str(value)])
+            setter([var.valueReference], [convert(value)])
         except (TypeError, ValueError) as error:
             raise CosimError(f"{self.name}.{name} = {value!r}: not a {var.type}") from error
         except Exception as error:
@@ -198,28 +222,46 @@ class Fmu:
     def get(self, name: str):
         """The value of one variable by name."""
         var = self.variable(name)
-        getter = {"Real": self._slave.getReal, "Integer": self._slave.getInteger,
-                  "Enumeration": self._slave.getInteger, "Boolean": self._slave.getBoolean,
-                  "String": self._slave.getString}[var.type]
+        getter = self._accessors(var.type)[0]
         try:
             return getter([var.valueReference])[0]
         except Exception as error:
             raise self._fail(f"getting {name}", error) from error
+
+    def _accessors(self, type_: str):
+        """``(get, set, convert)`` of fmpy's slave for variables of ``type_``."""
+        s = self._slave
+        if self.api == "fmi3":
+            name = {"Enumeration": "Int64"}.get(type_, type_)
+            convert = float if name.startswith("Float") else bool if name == "Boolean" \
+                else str if name == "String" else int
+            return getattr(s, f"get{name}"), getattr(s, f"set{name}"), convert
+        if type_ == "Real":
+            return s.getReal, s.setReal, float
+        if type_ in ("Integer", "Enumeration"):
+            return s.getInteger, s.setInteger, int
+        if type_ == "Boolean":
+            return s.getBoolean, s.setBoolean, bool
+        return s.getString, s.setString, str
 
     def value_references(self, names) -> ctypes.Array:
         """A ctypes ``fmi2ValueReference`` array for the Real variables ``names``."""
         refs = []
         for name in names:
             var = self.variable(name)
-            if var.type != "Real":
+            if not is_real(var):
                 raise CosimError(f"{self.name}.{name} is {var.type}, not Real")
             refs.append(var.valueReference)
         return (ctypes.c_uint * max(len(refs), 1))(*refs)
 
     # ---- calling sequence ---------------------------------------------------------------
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
-        """``fmi2SetupExperiment`` then ``fmi2EnterInitializationMode``."""
+        """``fmi2SetupExperiment`` then ``fmi2EnterInitializationMode`` (FMI 3: the times go
+        to ``fmi3EnterInitializationMode``)."""
         try:
+            if self.api == "fmi3":
+                self._slave.enterInitializationMode(startTime=start_time, stopTime=stop_time)
+                return
             self._slave.setupExperiment(startTime=start_time, stopTime=stop_time)
             self._slave.enterInitializationMode()
         except Exception as error:
@@ -229,43 +271,62 @@ class Fmu:
         try:
             self._slave.exitInitializationMode()
         except Exception as error:
-            raise self._fail("fmi2ExitInitializationMode", error) from error
+            raise self._fail(f"{self.api}ExitInitializationMode", error) from error
 
     def fast_calls(self):
         """``(set_real, do_step, get_real)``: raw entry points, status returned, not raised.
 
         ``set_real(component, vr_array, n, values_address)`` and the same for ``get_real``
         take the address of a C double array (``ctypes.addressof`` or a numpy buffer address);
-        ``do_step(component, t, h, 1)``.
+        ``do_step(component, t, h, 1)``. For FMI 3 these are small closures over the FMI 3
+        calls, with ``nValues = n`` and the flags of ``fmi3DoStep`` in a buffer of this object.
         """
         dll = self._slave.dll
-        return (_GET_SET_REAL(("fmi2SetReal", dll)), _DO_STEP(("fmi2DoStep", dll)),
-                _GET_SET_REAL(("fmi2GetReal", dll)))
+        if self.api == "fmi2":
+            return (_GET_SET_REAL(("fmi2SetReal", dll)), _DO_STEP(("fmi2DoStep", dll)),
+                    _GET_SET_REAL(("fmi2GetReal", dll)))
+        set64 = _GET_SET_FLOAT64(("fmi3SetFloat64", dll))
+        get64 = _GET_SET_FLOAT64(("fmi3GetFloat64", dll))
+        step3 = _DO_STEP3(("fmi3DoStep", dll))
+        # eventHandlingNeeded, terminateSimulation, earlyReturn, then lastSuccessfulTime
+        self._step_flags = flags = (ctypes.c_double * 4)()
+        base = ctypes.addressof(flags)
+        event, stop, early, last = base, base + 8, base + 16, base + 24
+
+        def set_real(c, vr, n, address):
+            return set64(c, vr, n, address, n)
+
+        def get_real(c, vr, n, address):
+            return get64(c, vr, n, address, n)
+
+        def do_step(c, t, h, no_set_state_prior):
+            return step3(c, t, h, no_set_state_prior, event, stop, early, last)
+        return set_real, do_step, get_real
 
     def step_error(self, status: int, time: float) -> CosimError:
         """The error for a ``fmi2DoStep`` at ``time`` that returned ``status``."""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-        return CosimError(f"{self.name}: fmi2DoStep at t = {time:.9g} s returned {label}; "
+        return CosimError(f"{self.name}: {self.api}DoStep at t = {time:.9g} s returned {label}; "
                           f"last log messages:\n{self.log_tail()}")
 
     def terminate(self) -> None:
         try:
             self._slave.terminate()
         except Exception as error:
-            raise self._fail("fmi2Terminate", error) from error
+            raise self._fail(f"{self.api}Terminate", error) from error
 
     def reset(self) -> None:
         """``fmi2Reset``: back to the instantiated state with the FMU's default values."""
         try:
             self._slave.reset()
         except Exception as error:
-            raise self._fail("fmi2Reset", error) from error
+            raise self._fail(f"{self.api}Reset", error) from error
 
     def close(self) -> None:
         """Free the instance (idempotent); its library and extracted files stay for reuse."""
         if self._slave is not None and self._slave.component is not None:
             try:  # the library stays loaded: see _extracted
-                self._slave.fmi2FreeInstance(self._slave.component)
+                getattr(self._slave, f"{self.api}FreeInstance")(self._slave.component)
             except Exception:  # noqa: BLE001 - closing must not hide the original error
                 pass
             self._slave.component = None

@@ -1,6 +1,6 @@
-"""A system of FMI 2.0 Co-Simulation components and the fixed-step master that runs it.
+"""A system of FMI 2.0 or 3.0 Co-Simulation components and the fixed-step master that runs it.
 
-Works for any FMI 2.0 CS FMUs: components are named instances (FMU path + start values),
+Works for any FMI 2.0 or 3.0 CS FMUs, in any mix: components are named instances (FMU path + start values),
 connections join a Real output to a Real input (``"plant.x" -> "controller.x"``).
 
 Timing and coupling convention (``h`` the communication step, ``t_k = t_0 + k*h``):
@@ -45,7 +45,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches
+from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches, is_real
 from orchestrator.results import Result
 
 COUPLINGS = ("gauss-seidel", "jacobi")
@@ -362,7 +362,7 @@ def _require(fmu: Fmu, variable: str, causality: str, context: str) -> None:
     if var is None:
         raise CosimError(f"{context}: {fmu.name} has no variable {variable!r}"
                          f"{close_matches(variable, fmu.variables)}")
-    if var.causality != causality or var.type != "Real":
+    if var.causality != causality or not is_real(var):
         raise CosimError(f"{context}: {fmu.name}.{variable} is a {var.causality} {var.type}, "
                          f"not a Real {causality}")
 

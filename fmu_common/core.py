@@ -1,0 +1,371 @@
+"""The version-neutral slave core of every agc-cosim FMU: what FMI 2 and FMI 3 share.
+
+A model lists its variables as :class:`~fmu_common.variables.Var` rows (``PARAMETERS``,
+``INPUTS``, ``OUTPUTS``, ``LOCALS``) and implements :meth:`SlaveCore.initialize` and
+:meth:`SlaveCore.step` with its physics. This class owns everything FMI that does not depend on
+the version, and imports neither binding (pythonfmu, pythonfmu3):
+
+* the state machine (instantiated -> initialization -> step -> terminated) and its guards: a
+  call out of order, a step size that is not a positive finite number, a
+  ``currentCommunicationPoint`` that is not where the last step ended, setting an output, a local
+  or (after initialisation) a fixed parameter are refused with a logged error;
+* input and parameter checks: a non-finite or out-of-range input is refused (the last good value
+  is kept) and the next ``doStep`` returns Discard naming it; impossible parameters are
+  reported at ``ExitInitializationMode`` and every later ``doStep`` is refused;
+* a step whose result is not finite is rolled back and refused, so state is never corrupted;
+* no Python exception ever reaches the binary (it would become Fatal and the host's next call
+  can crash): each callback logs the error and returns what means "not OK";
+* every variable, the time and the mode in the FMU state, so a restore is exact.
+
+An FMI version is a thin adapter on top (:mod:`fmu_common.slave` for FMI 2,
+:mod:`fmu_common.fmi3` for FMI 3): it derives from this class and from its binding's slave class,
+turns a ``Var`` row into the binding's variable (:meth:`_make_variable`), names the calls in
+messages (:attr:`CALLS`), maps log statuses and writes its version's modelDescription extras.
+Variables are registered in one order (parameters, inputs, outputs, locals), so names and value
+references are the same in both versions. :func:`model_of` turns a slave class declared over one
+adapter back into its version-neutral model, for the other adapter.
+"""
+from __future__ import annotations
+
+import math
+import operator
+import sys
+import traceback
+import types
+
+from fmu_common.variables import domain_error
+
+#: the variable groups in registration order (value references follow it)
+KINDS = ("parameter", "input", "output", "local")
+
+
+class SlaveCore:
+    """State machine, checks, rollback and FMU state of an agc-cosim FMU (any FMI version)."""
+
+    PARAMETERS: tuple = ()
+    INPUTS: tuple = ()
+    OUTPUTS: tuple = ()
+    LOCALS: tuple = ()
+    #: Inputs may not exceed these magnitudes ({name: limit}); a larger value is refused.
+    INPUT_LIMITS: dict = {}
+    author = "agc-cosim developers"
+    license = "MIT"
+    version = "0.1.0"
+    #: neutral call name -> the adapter's FMI name, used in messages
+    CALLS = {name: name for name in (
+        "SetupExperiment", "EnterInitializationMode", "ExitInitializationMode", "Terminate",
+        "DoStep", "GetReal", "SetReal", "GetFMUstate", "SetFMUstate", "SetFMUstate or Reset")}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)  # the binding's slave class
+        self._mode = "instantiated"
+        self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
+        self._failure = ""          # once set, every doStep is refused with this message
+        self._pending = ""          # a refused input: the next doStep is refused once
+        self._by_name = {}          # name -> (Var, binding variable)
+        self._kind_by_name = {}
+        for kind, specs in zip(KINDS, (self.PARAMETERS, self.INPUTS, self.OUTPUTS, self.LOCALS)):
+            for spec in specs:
+                if spec.name in self.__dict__:
+                    raise ValueError(f"variable name {spec.name!r} clashes with an attribute")
+                setattr(self, spec.name, float(spec.start))
+                var = self._make_variable(spec, kind)
+                self.register_variable(var)
+                self._by_name[spec.name] = (spec, var)
+                self._kind_by_name[spec.name] = kind
+        # Hot paths of get/set: names by value reference, and the inputs with their limits
+        # (finite, so that a comparison refuses inf as well as NaN).
+        self._names_by_vr = [var.name for var in self.vars.values()]
+        self._fast_inputs = {
+            self._by_name[s.name][1].value_reference:
+                (s.name, min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max))
+            for s in self.INPUTS}
+        # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
+        # read in one C-level call for the rollback snapshot and the finiteness check.
+        self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
+        self._read_dynamic = operator.attrgetter(*self._dynamic) if len(self._dynamic) > 1 \
+            else (lambda obj: tuple(getattr(obj, n) for n in self._dynamic))
+
+    # ---- what an adapter implements ---------------------------------------------------
+    def _make_variable(self, spec, kind: str):
+        """The binding's variable object for the ``Var`` row ``spec`` of group ``kind``."""
+        raise NotImplementedError
+
+    def log_error(self, message: str) -> None:
+        raise NotImplementedError
+
+    def log_warning(self, message: str) -> None:
+        raise NotImplementedError
+
+    # ---- what a model implements ------------------------------------------------------
+    def initialize(self) -> None:
+        """Set the initial state and outputs from the (validated) parameters."""
+
+    def parameter_values(self) -> dict:
+        """``{name: value}`` of every parameter, the ``params`` mapping the physics takes."""
+        return {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
+
+    def validate(self) -> list[str]:
+        """Messages for impossible parameter values; the default checks each domain."""
+        return [m for m in (domain_error(s.name, getattr(self, s.name), s.domain, s.limit)
+                            for s in self.PARAMETERS) if m]
+
+    def step(self, current_time: float, step_size: float) -> None:
+        """Advance the model from ``current_time`` by ``step_size`` (inputs held)."""
+        raise NotImplementedError
+
+    def after_restore(self) -> None:
+        """Recompute what is derived from restored variables (parameter caches, ...)."""
+
+    # ---- state machine ------------------------------------------------------------------
+    def _guard(self, call: str, allowed: tuple) -> bool:
+        if self._mode in allowed:
+            return True
+        self.log_error(f"{self.CALLS[call]} is not allowed in mode '{self._mode}' (allowed in: "
+                       f"{', '.join(allowed)}); call ignored")
+        return False
+
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        try:
+            if not self._guard("SetupExperiment", ("instantiated",)):
+                return
+            if not math.isfinite(start_time):
+                self._failure = f"startTime = {start_time!r} is not finite"
+                self.log_error(self._failure)
+                return
+            self._time = float(start_time)
+        except Exception:  # never let an exception reach the binary
+            self.log_error(f"{self.CALLS['SetupExperiment']} failed:\n" + traceback.format_exc())
+
+    def enter_initialization_mode(self):
+        try:
+            if self._guard("EnterInitializationMode", ("instantiated",)):
+                self._mode = "initialization"
+        except Exception:
+            self.log_error(f"{self.CALLS['EnterInitializationMode']} failed:\n"
+                           + traceback.format_exc())
+
+    def exit_initialization_mode(self):
+        try:
+            if not self._guard("ExitInitializationMode", ("initialization",)):
+                return
+            self._mode = "step"
+            errors = self.validate()
+            if errors:
+                self._failure = "impossible parameter: " + "; ".join(errors)
+                self.log_error(self._failure)
+                return
+            self.initialize()
+        except Exception:
+            self._failure = "initialisation failed:\n" + traceback.format_exc()
+            self.log_error(self._failure)
+
+    def terminate(self):
+        try:
+            if self._guard("Terminate", ("step",)):
+                self._mode = "terminated"
+        except Exception:
+            self.log_error(f"{self.CALLS['Terminate']} failed:\n" + traceback.format_exc())
+
+    def do_step(self, current_time, step_size):
+        try:
+            return self._do_step(current_time, step_size)
+        except Exception:
+            self.log_error(f"doStep at t = {current_time!r} failed:\n" + traceback.format_exc())
+            return False
+
+    def _do_step(self, current_time, step_size):
+        if not self._guard("DoStep", ("step",)):
+            return False
+        if self._failure:
+            self.log_error(f"doStep refused: {self._failure}")
+            return False
+        if self._pending:
+            message, self._pending = self._pending, ""
+            self.log_error(f"doStep at t = {current_time!r} refused: {message}")
+            return False
+        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0):
+            self.log_error(f"communicationStepSize = {step_size!r} must be a positive finite "
+                           "number; step refused")
+            return False
+        # Hosts round times (libcosim to nanoseconds): compare with a tolerance.
+        tolerance = 1e-9 + 1e-6 * step_size
+        if not math.isfinite(current_time) or (
+                self._time is not None and abs(current_time - self._time) > tolerance):
+            self.log_error(f"currentCommunicationPoint = {current_time!r} but the last step "
+                           f"ended at t = {self._time!r}; step refused (use "
+                           f"{self.CALLS['SetFMUstate or Reset']} to go back)")
+            return False
+        saved = self._read_dynamic(self)
+        try:
+            self.step(current_time, step_size)
+        except Exception:
+            self._restore_dynamic(saved)
+            raise
+        after = self._read_dynamic(self)
+        if not math.isfinite(sum(after)):  # a NaN or inf anywhere makes the sum non-finite
+            bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
+            if bad:
+                self._restore_dynamic(saved)
+                name, value = bad[0]
+                self.log_error(f"doStep at t = {current_time!r} produced {name} = {value!r}; "
+                               "step rolled back and refused")
+                return False
+        self._time = current_time + step_size
+        return True
+
+    def _restore_dynamic(self, saved):
+        for name, value in zip(self._dynamic, saved):
+            setattr(self, name, value)
+
+    # ---- variable access ------------------------------------------------------------------
+    def get_real(self, vrs):
+        try:
+            names = self._names_by_vr
+            return [getattr(self, names[vr]) for vr in vrs]
+        except Exception:
+            self.log_error(f"{self.CALLS['GetReal']} of {list(vrs)!r} failed:\n"
+                           + traceback.format_exc())
+            return [math.nan] * len(vrs)
+
+    def set_real(self, vrs, values):
+        try:
+            # an input within its limits: stored at once; anything else is checked in _set_one
+            fast = self._fast_inputs if self._mode != "terminated" else {}
+            for vr, value in zip(vrs, values):
+                entry = fast.get(vr)
+                if entry is not None and -entry[1] <= value <= entry[1]:
+                    setattr(self, entry[0], value)
+                else:
+                    self._set_one(self._names_by_vr[vr], value)
+        except Exception:
+            self.log_error(f"{self.CALLS['SetReal']} failed:\n" + traceback.format_exc())
+
+    def _set_one(self, name, value):
+        spec, _ = self._by_name[name]
+        kind = self._kind_by_name[name]
+        call = self.CALLS["SetReal"]
+        if kind in ("output", "local"):
+            self.log_error(f"{call} on {kind} {name!r} refused: only inputs and parameters can "
+                           "be set")
+            return
+        if self._mode == "terminated":
+            self.log_error(f"{call} on {name!r} refused after {self.CALLS['Terminate']}")
+            return
+        if kind == "parameter":
+            if self._mode == "step":
+                self.log_error(f"{call} on fixed parameter {name!r} refused after "
+                               f"initialisation (set it before "
+                               f"{self.CALLS['ExitInitializationMode']})")
+                return
+            message = domain_error(name, value, spec.domain, spec.limit)
+            if message:  # stored, so that initialisation fails instead of running a default
+                self.log_error(f"impossible parameter: {message}")
+            setattr(self, name, value)
+            return
+        limit = self.INPUT_LIMITS.get(name, math.inf)
+        if not (math.isfinite(value) and abs(value) <= limit):
+            self._pending = (f"input {name} = {value!r} refused (must be finite and "
+                             f"|{name}| <= {limit:g} {spec.unit}); kept {getattr(self, name)!r}")
+            self.log_error(self._pending)
+            return
+        setattr(self, name, value)
+
+    # ---- FMU state ------------------------------------------------------------------------
+    def _snapshot(self):
+        return {name: getattr(self, name) for name in self._by_name}
+
+    def _get_fmu_state(self):
+        try:
+            state = self._snapshot()
+            state.update(_mode=self._mode, _time=self._time, _failure=self._failure,
+                         _pending=self._pending)
+            return state
+        except Exception:
+            self.log_error(f"{self.CALLS['GetFMUstate']} failed:\n" + traceback.format_exc())
+            return {}
+
+    def _set_fmu_state(self, state):
+        try:
+            if not state:
+                self.log_error(f"{self.CALLS['SetFMUstate']}: empty state refused")
+                return
+            for name, value in state.items():
+                setattr(self, name, value)
+            self.after_restore()
+        except Exception:
+            self.log_error(f"{self.CALLS['SetFMUstate']} failed:\n" + traceback.format_exc())
+
+
+def xml_bounds(spec, input_limit):
+    """``(min, max)`` for the XML: an input's limit, else the parameter's domain and limit."""
+    if input_limit is not None:
+        return -input_limit, input_limit
+    if spec.domain in ("positive", "nonnegative"):
+        return 0.0, spec.limit
+    if spec.domain == "nonpositive":
+        return -spec.limit, 0.0
+    return -spec.limit, spec.limit
+
+
+def is_adapter(cls) -> bool:
+    """True for a class that binds :class:`SlaveCore` to one FMI version (its own flag)."""
+    return cls.__dict__.get("FMI_ADAPTER", False)
+
+
+def model_of(cls: type) -> type:
+    """The version-neutral model of the slave class ``cls``: the classes of ``cls.__mro__``
+    between ``cls`` and its FMI adapter, rebuilt on :class:`SlaveCore` alone.
+
+    A model declared as ``class AgcPlant(GuardedSlave)`` (FMI 2) becomes ``AgcPlantModel``, which
+    an FMI 3 script combines with its adapter: ``class AgcPlant(AgcPlantModel, Fmi3Slave)``.
+    Class bodies are copied as they are (same functions and globals); only the ``__class__``
+    cell of methods using zero-argument ``super()`` is pointed at the rebuilt class, so that
+    ``super()`` follows the new hierarchy. Mixins that are not slave classes are kept.
+    """
+    rebuilt: dict = {}
+
+    def rebuild(klass):
+        if klass in rebuilt:
+            return rebuilt[klass]
+        if klass is SlaveCore or is_adapter(klass) or not issubclass(klass, SlaveCore):
+            return SlaveCore if issubclass(klass, SlaveCore) else klass
+        bases = []
+        for base in klass.__bases__:
+            new = rebuild(base)
+            if new not in bases:
+                bases.append(new)
+        cell = types.CellType()
+        namespace = {key: _rebind(value, cell) for key, value in klass.__dict__.items()
+                     if key not in ("__dict__", "__weakref__")}
+        name = klass.__name__ if klass is not cls else f"{klass.__name__}Model"
+        namespace["__qualname__"] = name
+        new = type(name, tuple(bases), namespace)
+        cell.cell_contents = new
+        rebuilt[klass] = new
+        return new
+
+    if not issubclass(cls, SlaveCore):
+        raise TypeError(f"{cls.__name__} is not an agc-cosim slave class (no SlaveCore base)")
+    return rebuild(cls)
+
+
+def _rebind(value, cell):
+    """``value`` with its ``__class__`` closure cell replaced by ``cell`` (functions, static
+    and class methods, properties); anything else unchanged."""
+    if isinstance(value, (staticmethod, classmethod)):
+        return type(value)(_rebind(value.__func__, cell))
+    if isinstance(value, property):
+        return property(*(_rebind(f, cell) if f else None
+                          for f in (value.fget, value.fset, value.fdel)), value.__doc__)
+    if not isinstance(value, types.FunctionType) or "__class__" not in value.__code__.co_freevars:
+        return value
+    closure = list(value.__closure__)
+    closure[value.__code__.co_freevars.index("__class__")] = cell
+    func = types.FunctionType(value.__code__, value.__globals__, value.__name__,
+                              value.__defaults__, tuple(closure))
+    func.__kwdefaults__ = value.__kwdefaults__
+    func.__dict__.update(value.__dict__)
+    func.__qualname__, func.__doc__ = value.__qualname__, value.__doc__
+    func.__annotations__ = value.__annotations__
+    return func
