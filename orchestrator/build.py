@@ -69,6 +69,17 @@ def is_stale(name: str, out: Path | str) -> bool:
     return any(source.stat().st_mtime > built for source in sources(name))
 
 
-def build_all(out: Path | str = "dist", names=None) -> list[Path]:
-    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out``."""
-    return [build_fmu(name, out) for name in (names or FMUS)]
+#: ``--fmi`` choices: FMI 2.0 into ``out/``, FMI 3.0 into ``out/fmi3/`` (orchestrator.build_fmi3)
+FMI_VERSIONS = {"2": ("2",), "3": ("3",), "both": ("2", "3")}
+
+
+def build_all(out: Path | str = "dist", names=None, fmi: str = "2") -> list[Path]:
+    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out`` as FMI ``fmi``
+    (a key of :data:`FMI_VERSIONS`)."""
+    from orchestrator.build_fmi3 import build_fmu3
+
+    if fmi not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi!r} is not one of {', '.join(FMI_VERSIONS)}")
+    builders = {"2": build_fmu, "3": build_fmu3}
+    return [builders[version](name, out) for version in FMI_VERSIONS[fmi]
+            for name in (names or FMUS)]

@@ -183,7 +183,7 @@ def _experiment_arguments(parser):
 def _build(args):
     start = time.perf_counter()
     try:
-        paths = builder.build_all(args.out)
+        paths = builder.build_all(args.out, fmi=args.fmi)
     except Exception as error:  # noqa: BLE001
         raise CosimError(f"build failed: {error}") from error
     for path in paths:
@@ -191,8 +191,12 @@ def _build(args):
     print(f"built {len(paths)} FMUs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
 
-_build.configure(lambda p: p.add_argument("--out", type=Path, default=DEFAULT_FMUS,
-                                          help=f"output folder (default {DEFAULT_FMUS}/)"))
+@_build.configure
+def _build_arguments(p):
+    p.add_argument("--out", type=Path, default=DEFAULT_FMUS,
+                   help=f"output folder (default {DEFAULT_FMUS}/)")
+    p.add_argument("--fmi", choices=tuple(builder.FMI_VERSIONS), default="2",
+                   help="FMI version: 2 (default) into OUT/, 3 into OUT/fmi3/, or both")
 
 
 @command("run", "run one scenario with one controller")
