@@ -32,11 +32,21 @@ import operator
 import sys
 import traceback
 import types
+from typing import NamedTuple, Optional
 
 from fmu_common.variables import domain_error
 
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
+
+
+class Experiment(NamedTuple):
+    """A ``DefaultExperiment``: read by attribute, as both bindings' writers do."""
+
+    start_time: Optional[float] = None
+    stop_time: Optional[float] = None
+    step_size: Optional[float] = None
+    tolerance: Optional[float] = None
 
 
 class SlaveCore:
@@ -48,6 +58,7 @@ class SlaveCore:
     LOCALS: tuple = ()
     #: Inputs may not exceed these magnitudes ({name: limit}); a larger value is refused.
     INPUT_LIMITS: dict = {}
+    default_experiment = Experiment(start_time=0.0, stop_time=3.0, step_size=1e-3)
     author = "agc-cosim developers"
     license = "MIT"
     version = "0.1.0"

@@ -21,7 +21,7 @@ import sys
 import traceback
 from xml.etree.ElementTree import SubElement
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common.core import SlaveCore, xml_bounds
@@ -40,7 +40,6 @@ class GuardedSlave(SlaveCore, Fmi2Slave):
     FMI_ADAPTER = True
     CALLS = {name: f"fmi2{name}" for name in SlaveCore.CALLS}
     CALLS["SetFMUstate or Reset"] = "fmi2SetFMUstate or fmi2Reset"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=3.0, step_size=1e-3)
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

@@ -42,6 +42,38 @@ def require_fmu(fmu_dir: Path, name: str) -> Path:
     return path
 
 
+#: model identifier -> build error text of its FMI 3.0 build
+BUILD3_ERRORS: dict[str, str] = {}
+
+
+@pytest.fixture(scope="session")
+def fmu3_dir(tmp_path_factory) -> Path:
+    """A folder with every FMU of the registry whose script exists, built as FMI 3.0
+    (``orchestrator.build_fmi3``); build errors are kept for :func:`require_fmu3`."""
+    from orchestrator import build_fmi3
+
+    out = tmp_path_factory.mktemp("fmus")
+    for name, (script, _) in build.FMUS.items():
+        if not (ROOT / script).is_file():
+            continue
+        try:
+            build_fmi3.build_fmu3(name, out)
+        except Exception as error:  # noqa: BLE001 - reported by require_fmu3
+            BUILD3_ERRORS[name] = f"{type(error).__name__}: {error}"
+    return build_fmi3.output_folder(out)
+
+
+def require_fmu3(fmu3_dir: Path, name: str) -> Path:
+    """The path of the FMI 3.0 ``name``.fmu: skips when its script does not exist yet, fails
+    when it exists but did not build as FMI 3.0."""
+    path = Path(fmu3_dir) / f"{name}.fmu"
+    if name in BUILD3_ERRORS:
+        pytest.fail(f"{name}.fmu did not build as FMI 3.0: {BUILD3_ERRORS[name]}")
+    if not path.is_file():
+        pytest.skip(f"{name}.fmu not built (its script does not exist yet)")
+    return path
+
+
 @pytest.fixture(scope="session")
 def p_controller_fmu(tmp_path_factory) -> Path:
     """TestPController.fmu: a proportional controller on plain pythonfmu (tests/fixtures), the
