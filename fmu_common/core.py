@@ -69,6 +69,9 @@ class SlaveCore:
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)  # the binding's slave class
+        #: a warning from __init__, told at the first call: the binaries deliver messages queued
+        #: in __init__ only at the next call (pythonfmu 0.7.0 crashes freeing one still queued)
+        self._startup_warning = ""
         self._mode = "instantiated"
         self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
         self._failure = ""          # once set, every doStep is refused with this message
@@ -130,6 +133,9 @@ class SlaveCore:
 
     # ---- state machine ------------------------------------------------------------------
     def _guard(self, call: str, allowed: tuple) -> bool:
+        if self._startup_warning:
+            self.log_warning(self._startup_warning)
+            self._startup_warning = ""
         if self._mode in allowed:
             return True
         self.log_error(f"{self.CALLS[call]} is not allowed in mode '{self._mode}' (allowed in: "

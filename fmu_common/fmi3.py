@@ -21,6 +21,9 @@ the adapter keeps that name. What is FMI 3 here, and nothing else:
 * ``fmi3EnterInitializationMode`` carries the start time, but pythonfmu3 0.3.4 does not pass it
   on (it never calls ``setup_experiment``): the first ``doStep`` sets the time instead, and every
   later one is checked against the end of the last;
+* the pythonfmu3 0.3.4 binary destroys its interpreter state twice at exit, as pythonfmu 0.7.0
+  does: a C host with two of its libraries aborts ("free(): corrupted unsorted chunks"); the
+  same pin (:func:`fmu_common.pythonfmu_workarounds.pin_interpreter_state`) keeps it alive;
 * pythonfmu3's base ``__init__`` resets ``author``, ``description``, ``license``, ``version`` and
   ``default_experiment`` to None: the class values are put back;
 * the independent variable ``time`` that FMI 3 requires, registered after the model's own;
@@ -33,10 +36,13 @@ as JSON, which keeps every float bit for bit.
 """
 from __future__ import annotations
 
+import traceback
+
 from pythonfmu3 import Fmi3Causality, Fmi3Status, Fmi3Variability, Float64
 from pythonfmu3 import Fmi3Slave as _Fmi3SlaveBinding
 
 from fmu_common.core import SlaveCore, xml_bounds
+from fmu_common.pythonfmu_workarounds import pin_interpreter_state
 from fmu_common.units import unit_definitions
 
 _CAUSALITY = {"parameter": (Fmi3Causality.parameter, Fmi3Variability.fixed),
@@ -64,6 +70,12 @@ class Fmi3Slave(SlaveCore, _Fmi3SlaveBinding):
         for attribute in _DESCRIPTIVE:
             setattr(self, attribute, getattr(type(self), attribute, None))
         self._time = None  # pythonfmu3 does not pass fmi3EnterInitializationMode's startTime
+        try:  # pythonfmu3 0.3.4 frees its interpreter state twice at exit, as pythonfmu 0.7.0
+            problem = pin_interpreter_state(self.resources, instances_share_it=True)
+        except Exception:  # never let an exception reach the binary
+            problem = traceback.format_exc()
+        self._startup_warning = (f"pythonfmu3 exit-crash workaround not applied ({problem}): "
+                                 "this process may crash at exit") if problem else ""
         # FMI 3 requires one independent variable; registered last, so that the model's value
         # references are those of FMI 2.
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,

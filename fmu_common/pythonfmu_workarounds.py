@@ -59,11 +59,17 @@ def restore_script_globals(frame) -> bool:
     return True
 
 
-def pin_interpreter_state(resources) -> str:
+def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     """Keep the PyState of the library loaded from ``resources``/../binaries alive at exit.
 
     Returns ``""`` when pinned (now or before) or when there is nothing to do (not Linux, not
     loaded from a library, e.g. at build time), else the reason it was not done.
+
+    The pythonfmu3 0.3.4 binary has the same static ``pyState`` and the same ELF destructor
+    (``finalizePythonInterpreter``), and crashes the same way at the exit of a C host with two
+    of its libraries (``tests/test_c_host_fmi3.py``); each of its instances also holds a copy of
+    the shared pointer while it is constructed: ``instances_share_it=True`` accepts a use
+    count above 1.
     """
     if not sys.platform.startswith("linux") or not resources:
         return ""
@@ -80,7 +86,8 @@ def pin_interpreter_state(resources) -> str:
     use = ctypes.c_int.from_address(block + 8)
     weak = ctypes.c_int.from_address(block + 12)
     # make_shared layout (vptr, use count, weak count, object): refuse to touch anything else
-    if stored != block + 16 or use.value != 1 or weak.value != 1:
+    uses_ok = use.value >= 1 if instances_share_it else use.value == 1
+    if stored != block + 16 or not uses_ok or weak.value != 1:
         return f"unexpected shared_ptr layout (use {use.value}, weak {weak.value})"
     handle = ctypes.CDLL(library, mode=os.RTLD_NOW | os.RTLD_NODELETE)
     use.value += 2

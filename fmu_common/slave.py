@@ -72,12 +72,6 @@ class GuardedSlave(SlaveCore, Fmi2Slave):
     def log_warning(self, message: str) -> None:
         self.log(message, Fmi2Status.warning)
 
-    def _guard(self, call: str, allowed: tuple) -> bool:
-        if self._startup_warning:
-            self.log_warning(self._startup_warning)
-            self._startup_warning = ""
-        return super()._guard(call, allowed)
-
     # ---- model description ----------------------------------------------------------------
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
