@@ -47,16 +47,21 @@ def host_env() -> dict:
             "LD_PRELOAD": str(libpython())}
 
 
-@pytest.fixture(scope="module")
-def host(tmp_path_factory) -> Path:
+def compile_host(source: Path, tmp_path_factory) -> Path:
+    """``source`` compiled with gcc against fmpy's FMI headers (skips without gcc)."""
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("no gcc on PATH")
-    headers = Path(__import__("fmpy").__file__).parent / "c-code"  # fmi2FunctionTypes.h
-    out = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    subprocess.run([gcc, "-std=c99", "-O1", "-Wall", "-Werror", f"-I{headers}", str(SOURCE),
+    headers = Path(__import__("fmpy").__file__).parent / "c-code"  # fmi2/fmi3FunctionTypes.h
+    out = tmp_path_factory.mktemp("c_host") / source.stem
+    subprocess.run([gcc, "-std=c99", "-O1", "-Wall", "-Werror", f"-I{headers}", str(source),
                     "-o", str(out), "-ldl"], check=True, capture_output=True, text=True)
     return out
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    return compile_host(SOURCE, tmp_path_factory)
 
 
 class Unzipped:
@@ -83,9 +88,10 @@ def unzipped(fmu_dir, tmp_path_factory):
     return get
 
 
-def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0):
+def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0, env=None):
     """Run the host on ``fmus`` (Unzipped); ``sets``/``outs``/``links`` name variables as
-    ``(fmu index, name[, value])``. Returns (completed process, {(index, name): value})."""
+    ``(fmu index, name[, value])``; ``env`` the whole environment (default :func:`host_env`).
+    Returns (completed process, {(index, name): value})."""
     args = [str(host), *options, "-t", repr(stop)]
     for f in fmus:
         args += ["-f", f.arg]
@@ -95,7 +101,8 @@ def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0):
         args += ["-o", f"{i}:{fmus[i].vr[name]}"]
     for (i, out), (j, inp) in links:
         args += ["-c", f"{i}:{fmus[i].vr[out]}>{j}:{fmus[j].vr[inp]}"]
-    proc = subprocess.run(args, env=host_env(), capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(args, env=env or host_env(), capture_output=True, text=True,
+                          timeout=120)
     values = {}
     by_vr = {(i, f.vr[n]): n for i, f in enumerate(fmus) for n in f.vr}
     for line in proc.stdout.splitlines():

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -21,7 +20,8 @@ import pytest
 
 from conftest import require_fmu3
 from fmu_plant import physics
-from test_c_host import HERE, X_REF, Unzipped, explain, libpython
+from test_c_host import HERE, X_REF, Unzipped, compile_host, explain, libpython
+from test_c_host import run_host as run_c_host
 
 SOURCE = HERE / "c_host" / "fmi3_host.c"
 CONTROLLERS = ("PidController", "BacksteppingController", "AdaptiveBacksteppingController")
@@ -40,14 +40,7 @@ def host_env(pythonpath: bool = True) -> dict:
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.skip("no gcc on PATH")
-    headers = Path(__import__("fmpy").__file__).parent / "c-code"  # fmi3FunctionTypes.h
-    out = tmp_path_factory.mktemp("c_host") / "fmi3_host"
-    subprocess.run([gcc, "-std=c99", "-O1", "-Wall", "-Werror", f"-I{headers}", str(SOURCE),
-                    "-o", str(out), "-ldl"], check=True, capture_output=True, text=True)
-    return out
+    return compile_host(SOURCE, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
@@ -62,27 +55,9 @@ def unzipped(fmu3_dir, tmp_path_factory):
     return get
 
 
-def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0, env=None):
-    """Run the host on ``fmus`` (Unzipped); ``sets``/``outs``/``links`` name variables as
-    ``(fmu index, name[, value])``. Returns (completed process, {(index, name): value})."""
-    args = [str(host), *options, "-t", repr(stop)]
-    for f in fmus:
-        args += ["-f", f.arg]
-    for i, name, value in sets:
-        args += ["-s", f"{i}:{fmus[i].vr[name]}={value!r}"]
-    for i, name in outs:
-        args += ["-o", f"{i}:{fmus[i].vr[name]}"]
-    for (i, out), (j, inp) in links:
-        args += ["-c", f"{i}:{fmus[i].vr[out]}>{j}:{fmus[j].vr[inp]}"]
-    proc = subprocess.run(args, env=env or host_env(), capture_output=True, text=True,
-                          timeout=120)
-    values = {}
-    by_vr = {(i, f.vr[n]): n for i, f in enumerate(fmus) for n in f.vr}
-    for line in proc.stdout.splitlines():
-        if line.startswith("OUT "):
-            _, i, vr, value = line.split()
-            values[(int(i), by_vr[(int(i), int(vr))])] = float(value)
-    return proc, values
+def run_host(host, fmus, env=None, **kwargs):
+    """The FMI 2 test's runner, in the FMI 3 environment by default."""
+    return run_c_host(host, fmus, env=env or host_env(), **kwargs)
 
 
 def test_plant_runs_in_c_host(host, unzipped):
