@@ -94,7 +94,7 @@ def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0, env=N
     Returns (completed process, {(index, name): value})."""
     args = [str(host), *options, "-t", repr(stop)]
     for f in fmus:
-        args += ["-f", f.arg]
+        args += [getattr(f, "flag", "-f"), f.arg]  # fmi3_host: "-2" for an FMI 2.0 FMU
     for i, name, value in sets:
         args += ["-s", f"{i}:{fmus[i].vr[name]}={value!r}"]
     for i, name in outs:

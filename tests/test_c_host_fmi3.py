@@ -1,7 +1,8 @@
 """The FMI 3.0 FMUs in a non-Python host: ``tests/c_host/fmi3_host.c``, compiled with gcc.
 
 The host is the FMI 3 twin of ``fmi2_host.c`` (same options, plus ``-r``, a state round trip
-through the serialised bytes). The environment is the recipe of ``docs/fmi3.md`` and nothing
+through the serialised bytes, and ``-2`` for an FMI 2.0 FMU in the same process: a mixed
+system with both embedded-interpreter binaries). The environment is the recipe of ``docs/fmi3.md`` and nothing
 else: libpython preloaded and ``PYTHONPATH`` naming the venv's ``site-packages``. Unlike the
 pythonfmu 0.7.0 binary, pythonfmu3's embedded interpreter does not find the venv through
 ``PATH``: a probe FMU that imports a package installed only in the venv shows both.
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import require_fmu3
+from conftest import require_fmu, require_fmu3
 from fmu_plant import physics
 from test_c_host import HERE, X_REF, Unzipped, compile_host, explain, libpython
 from test_c_host import run_host as run_c_host
@@ -113,6 +114,32 @@ def test_c_host_exits_cleanly(host, unzipped, name, options):
     assert proc.returncode == 0, explain(proc)
     _, single = run_host(host, [fmu], sets=sets, outs=outs, stop=0.2)
     assert out == single
+
+
+@pytest.mark.parametrize("first", ["fmi2-plant-first", "fmi3-controller-first"])
+def test_mixed_system_in_one_c_process(host, unzipped, fmu_dir, fmu3_dir, tmp_path, first):
+    """An FMI 2.0 plant (pythonfmu 0.7.0 binary) and an FMI 3.0 controller (pythonfmu3 binary)
+    in one C process, whichever library starts the shared interpreter: the final state equals
+    the master's on the same pair, bit for bit, and the process exits 0. Environment: both
+    recipes (the venv's bin first on PATH, and PYTHONPATH)."""
+    from orchestrator.system import agc_system
+
+    name = "AdaptiveBacksteppingController"
+    plant, ctrl = Unzipped(require_fmu(fmu_dir, "AgcPlant"), tmp_path), unzipped(name)
+    plant.flag = "-2"  # fmi3_host's option for an FMI 2.0 FMU
+    fmus = [plant, ctrl] if first == "fmi2-plant-first" else [ctrl, plant]
+    p, c = fmus.index(plant), fmus.index(ctrl)
+    state = ("x", "xdot", "p_L", "z")
+    links = [((p, n), (c, n)) for n in ("x", "xdot", "p_L")] + [((c, "v"), (p, "v"))]
+    env = {**host_env(), "PATH": host_env(pythonpath=False)["PATH"]}
+    proc, out = run_host(host, fmus, sets=[(c, "x_ref", X_REF)], outs=[(p, n) for n in state],
+                         links=links, stop=0.5, env=env)
+    assert proc.returncode == 0, explain(proc)
+    result = agc_system(fmu_dir / "AgcPlant.fmu", fmu3_dir / f"{name}.fmu").run(
+        0.5, 1e-3, inputs={"controller.x_ref": X_REF}, coupling="jacobi", progress=False,
+        record=[f"plant.{n}" for n in state])
+    for n in state:
+        assert out[(p, n)] == float(result[f"plant.{n}"][-1]), n
 
 
 PROBE = textwrap.dedent('''
