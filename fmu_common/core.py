@@ -268,12 +268,29 @@ class SlaveCore:
     # ---- variable access ------------------------------------------------------------------
     def get_real(self, vrs):
         try:
+            if self._mode == "initialization":
+                self._initial_outputs()
             names = self._names_by_vr
             return [getattr(self, names[vr]) for vr in vrs]
         except Exception:
             self.log_error(f"{self.CALLS['GetReal']} of {list(vrs)!r} failed:\n"
                            + traceback.format_exc())
             return [math.nan] * len(vrs)
+
+    def _initial_outputs(self) -> None:
+        """Outputs read in initialization mode follow the current parameters and inputs.
+
+        FMI lets a host read the initial unknowns (every output here) in initialization mode;
+        libcosim and ecos pass what they read there to the connected inputs and start stepping
+        on it. ``initialize`` only sets the initial state from parameters and inputs (it is
+        idempotent), so running it at each such read gives every host the same start; with
+        impossible parameters the outputs stay as they are (the error comes at exit).
+        """
+        try:
+            if not self.validate():
+                self.initialize()
+        except Exception:  # reported at ExitInitializationMode, which runs the same code
+            pass
 
     def set_real(self, vrs, values):
         try:

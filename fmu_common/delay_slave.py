@@ -1,4 +1,4 @@
-"""A :class:`~fmu_common.initial_outputs.InitialOutputsSlave` that carries a transport delay in its FMU state.
+"""A :class:`~fmu_common.slave.GuardedSlave` that carries a transport delay in its FMU state.
 
 The delay line (:class:`fmu_common.delay.MaterialDelay`) is not a scalar FMI variable; its three
 lists go into the state dictionary beside the variables (``fmi2GetFMUstate``; JSON keeps floats
@@ -7,12 +7,12 @@ bit for bit in ``fmi2SerializeFMUstate``), copied both ways so a stored state ne
 from __future__ import annotations
 
 from fmu_common.delay import MaterialDelay
-from fmu_common.initial_outputs import InitialOutputsSlave
+from fmu_common.slave import GuardedSlave
 
 _KEY = "_delay_buffer"
 
 
-class DelaySlave(InitialOutputsSlave):
+class DelaySlave(GuardedSlave):
     """Base of the FMUs with a gauge delay: ``self.delay`` is set up by :meth:`make_delay`."""
 
     def make_delay(self, distance: float) -> MaterialDelay:

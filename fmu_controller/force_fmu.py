@@ -4,7 +4,7 @@ Registration only: the law is in :mod:`fmu_controller.force`, the FMI handling i
 :mod:`fmu_common.slave`. Wiring: ``stand.F -> force.F_m`` (load cell), ``plant.p_L -> force.p_L``,
 ``force.v -> plant.v`` (instead of a position controller).
 """
-from fmu_common.initial_outputs import InitialOutputsSlave as Fmi2Slave  # "(Fmi2Slave):"
+from fmu_common.slave import GuardedSlave as Fmi2Slave  # "(Fmi2Slave):"
 from fmu_controller import force
 
 

@@ -161,8 +161,9 @@ def _packed_fmu(data: bytes, description, values: dict) -> bytes:
     """
     source = zipfile.ZipFile(io.BytesIO(data))
     names = source.namelist()
-    layer = next((n for n in names if n.endswith("fmu_common/slave.py")), None)
-    if layer is None or START_VALUES_FILE.encode() not in source.read(layer):
+    # the project's FMU layer reads the file (fmu_common/core.py); any other FMU does not
+    layer = [n for n in names if "fmu_common/" in n and n.endswith(".py")]
+    if not any(START_VALUES_FILE.encode() in source.read(n) for n in layer):
         log.warning("%s cannot carry its own start values (%s): they are in the .ssv only, "
                     "which ecos applies only with --parameterSet %s", description.modelName,
                     ", ".join(values), PARAMETER_SET)

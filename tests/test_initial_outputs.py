@@ -1,4 +1,4 @@
-"""fmu_common.initial_outputs and fmu_common.delay_slave, on the stand's slave classes in process:
+"""Outputs read in initialization mode (fmu_common.core) and fmu_common.delay_slave, on the stand's slave classes in process:
 outputs computed when read in initialization mode, the delay buffer carried in the state."""
 import json
 
@@ -43,3 +43,17 @@ def test_the_delay_buffer_is_in_the_state_and_copied():
     kept = json.dumps(state["_delay_buffer"])
     slave.do_step(0.05, 1e-3)
     assert json.dumps(state["_delay_buffer"]) == kept  # running on did not change the copy
+
+
+def test_every_fmu_reads_its_initial_outputs_in_initialization_mode():
+    """The core's rule, on the plant (not a stand FMU): x read in initialization mode is its
+    start value, before fmi2ExitInitializationMode (libcosim and ecos pass what they read there)."""
+    from fmu_plant.agc_plant_fmu import AgcPlant
+
+    slave = AgcPlant(instance_name="test")
+    slave.setup_experiment(0.0)
+    slave.set_real([var(slave, "x_start")], [2.5e-4])
+    slave.enter_initialization_mode()
+    assert slave.get_real([var(slave, "x")]) == [2.5e-4]
+    slave.set_real([var(slave, "x_start")], [3e-4])     # still settable: the read follows it
+    assert slave.get_real([var(slave, "x")]) == [3e-4]

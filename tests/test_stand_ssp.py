@@ -1,8 +1,8 @@
 """The whole roll stand as one SSP: exported, schema-valid, run by libcosim and by ecos (if
 ``ecospy`` is installed; a non-Python host, libpython preloaded) with a plain init, and compared
 with the project master's Jacobi run (the coupling of both hosts' fixed-step algorithms) within
-1e-9 relative: xfail until GuardedSlave computes outputs read in initialization mode (the
-reason is in INIT_OUTPUTS; with that change both agree to the last digit).
+1e-9 relative. Both hosts pass on the outputs they read in initialization mode, so this holds
+because every FMU computes its outputs when they are read there (fmu_common.core).
 
 The SSP holds no timed events: the coil runs at its initial speed and thickness target. ecos
 applies parameter sets by name across components, so its copy names every component's set
@@ -64,15 +64,6 @@ def test_libcosim_runs_the_stand_and_rolls_the_target(archive, fmu_dir):
     assert abs(theirs[("plant", "x")] - mill.setup(COIL)["x"]) < 20e-6
 
 
-INIT_OUTPUTS = (
-    "the host passes the outputs it reads in initialization mode; AgcPlant and PidController "
-    "(GuardedSlave) compute theirs only at fmi2ExitInitializationMode, so there they read 0: "
-    "the plant's first step runs without the roll force (about 50 nm apart at 1.5 s). The "
-    "stand's FMUs compute them when read (fmu_common.initial_outputs); the same get_real in "
-    "fmu_common/slave.py (not this branch's to edit) makes libcosim and ecos agree with the "
-    "project master to the last digit, checked")
-
-
 @pytest.fixture(scope="module")
 def master_jacobi(fmu_dir):
     """The same stand through the project's master, Jacobi, from the SSP's start values."""
@@ -93,7 +84,6 @@ def same(theirs, ours):
         assert value == pytest.approx(ours[name], rel=1e-9, abs=1e-15), name
 
 
-@pytest.mark.xfail(strict=True, reason=INIT_OUTPUTS)
 def test_libcosim_runs_it_like_the_project_master(archive, fmu_dir, master_jacobi):
     theirs = run_in_libcosim(archive, fmu_dir)
     same({f"{i}.{n}": v for (i, n), v in theirs.items()}, master_jacobi)
@@ -144,6 +134,5 @@ def test_ecos_runs_the_stand_and_rolls_the_target(ecos_run):
     assert abs(ecos_run["plant.x"] - mill.setup(COIL)["x"]) < 20e-6
 
 
-@pytest.mark.xfail(strict=True, reason=INIT_OUTPUTS)
 def test_ecos_runs_it_like_the_project_master(ecos_run, master_jacobi):
     same(ecos_run, master_jacobi)
