@@ -130,6 +130,12 @@ class SlaveCore:
         except Exception:  # never let an exception reach the binary
             self._failure = f"{self.START_VALUES_FILE}: {traceback.format_exc(limit=1)}"
 
+    @property
+    def time(self) -> float:
+        """Where the model stands in time: the end of the last step, or the start time (0 when
+        the binding does not pass it: pythonfmu3's fmi3EnterInitializationMode)."""
+        return self._time if self._time is not None else 0.0
+
     # ---- what an adapter implements ---------------------------------------------------
     def _make_variable(self, spec, kind: str):
         """The binding's variable object for the ``Var`` row ``spec`` of group ``kind``."""

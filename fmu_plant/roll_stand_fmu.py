@@ -53,7 +53,7 @@ class RollStand(Fmi2Slave):
         self.prepare()
         self.s_strip = self.s_start
         self._publish(0.0)
-        self.delay.reset(self.s_strip, self._time, self.h)
+        self.delay.reset(self.s_strip, self.time, self.h)
         self.h_gauge, self.tau_gauge = self.h, 0.0
 
     def prepare(self):

@@ -59,10 +59,10 @@ def test_jacobi_coupling_and_reset_in_fmi3(fmu_dir, fmu3_dir):
             fmu.close()
 
 
-def test_fmi3_step_refusal_names_the_fmi3_call(fmu3_dir):
+def test_fmi3_refusal_at_initialisation_stops_the_run_with_its_reason(fmu3_dir):
     paths = (require_fmu3(fmu3_dir, build.PLANT), require_fmu3(fmu3_dir, "PidController"))
     system = agc_system(*paths, controller_start={"v_max": -1.0})  # impossible: refused
-    with pytest.raises(CosimError, match=r"controller: fmi3DoStep at t = 0 s returned Discard"):
+    with pytest.raises(CosimError, match=r"controller: .*impossible parameter: v_max = -1.0"):
         system.run(0.01, 1e-3, progress=False)
 
 

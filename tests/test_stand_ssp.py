@@ -39,8 +39,9 @@ def test_the_stand_ssp_validates_and_holds_four_components(archive):
 
     with zipfile.ZipFile(archive) as z:
         names = z.namelist()
+    # each FMU that gets start values is packed as <instance>-<FMU>.fmu carrying them
     for fmu in ("AgcPlant", "PidController", "RollStand", "GaugeController"):
-        assert f"resources/{fmu}.fmu" in names
+        assert [n for n in names if n.startswith("resources/") and n.endswith(f"{fmu}.fmu")]
 
 
 def run_in_libcosim(archive, fmu_dir):
