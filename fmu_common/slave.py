@@ -114,8 +114,9 @@ class GuardedSlave(Fmi2Slave):
         return [m for m in (domain_error(s.name, getattr(self, s.name), s.domain, s.limit)
                             for s in self.PARAMETERS) if m]
 
-    def step(self, current_time: float, step_size: float) -> None:
-        """Advance the model from ``current_time`` by ``step_size`` (inputs held)."""
+    def step(self, current_time: float, step_size: float) -> str | None:
+        """Advance the model from ``current_time`` by ``step_size`` (inputs held); or return why
+        it cannot (a message), and the step is refused with the state kept."""
         raise NotImplementedError
 
     # ---- logging ------------------------------------------------------------------------
@@ -207,10 +208,14 @@ class GuardedSlave(Fmi2Slave):
             return False
         saved = self._read_dynamic(self)
         try:
-            self.step(current_time, step_size)
+            refusal = self.step(current_time, step_size)
         except Exception:
             self._restore_dynamic(saved)
             raise
+        if refusal:  # the model could not take this step (its reason): keep the state
+            self._restore_dynamic(saved)
+            self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
+            return False
         after = self._read_dynamic(self)
         if not math.isfinite(sum(after)):  # a NaN or inf anywhere makes the sum non-finite
             bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]

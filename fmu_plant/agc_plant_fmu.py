@@ -46,8 +46,13 @@ class AgcPlant(Fmi2Slave):
 
     def step(self, current_time, step_size):
         state = (self.x, self.xdot, self.p_L, self.z)
-        self._publish(physics.advance(state, (self.v, self.F_load, self.k_load, self.x_load),
-                                      step_size, self.params))
+        try:
+            state = physics.advance(state, (self.v, self.F_load, self.k_load, self.x_load),
+                                    step_size, self.params)
+        except physics.StepRefused as refusal:  # beyond the work bound of one call
+            return str(refusal)
+        self._publish(state)
+        return None
 
     def _publish(self, state):
         outputs = physics.outputs(0.0, state, (self.v, self.F_load), self.params)

@@ -49,9 +49,10 @@ In the paper's state-space form (eq. 7), with ``x3 = A_c p_L / m_c``::
 
 The oil column is a spring of stiffness ``4 beta_e A_c^2 / V_t`` (9.07e9 N/m) on the mass
 ``m_c``: a lightly damped mode at ``sqrt(alpha2)`` = 2129 rad/s (339 Hz). Integration is
-therefore fixed-step RK4 on plain floats with steps no larger than ``max_substep``
-(:func:`advance`), the right-hand side written inline: 5-20x faster per step than numpy or
-``solve_ivp`` would be inside a 1 ms communication step.
+therefore RK4 on plain floats with substeps no larger than ``max_substep``, shortened inside
+the step where the bristles or a stiff load need it (:func:`advance`, derived there), the
+right-hand side written inline: 5-20x faster per step than numpy or ``solve_ivp`` would be
+inside a 1 ms communication step.
 """
 from __future__ import annotations
 
@@ -127,9 +128,16 @@ def dead_zone(v, m_r, m_l, b_r, b_l):
     return 0.0
 
 
+def stribeck_decay(r, exponent):
+    """``exp(-r**exponent)`` for ``r >= 0``, 0 where the power would overflow (it is 0 there)."""
+    if r > 1.0 and exponent * math.log(r) > 700.0:
+        return 0.0
+    return math.exp(-r ** exponent)
+
+
 def stribeck_force(w, F_c, F_s, v_s, exponent):
     """Steady sliding friction magnitude ``F_c + (F_s - F_c) exp(-|w/v_s|^n)`` [N]."""
-    return F_c + (F_s - F_c) * math.exp(-abs(w / v_s) ** exponent)
+    return F_c + (F_s - F_c) * stribeck_decay(abs(w / v_s), exponent)
 
 
 def bristle_rate(xdot, z, params):
@@ -199,19 +207,49 @@ def outputs(t, x, u, params):
             "q_L": params["D_p"] * params["K_m"] * dz_u}
 
 
-def substep_count(dt, xdot, params):
-    """Number of equal RK4 substeps for a communication step ``dt`` starting at ``xdot``.
+#: Work bound of one :func:`advance` call: RK4 substeps tried, rejected ones included. At about
+#: 3 us a substep this bounds a call to a few tens of milliseconds (benchmarks/bench_plant_step.py).
+MAX_SUBSTEPS = 20_000
+#: ``omega h`` allowed on the stiffest oscillation: the default ``max_substep`` gives the oil
+#: column (with the bristles at rest, 2187 rad/s) 0.44; a stiff load keeps that accuracy.
+OMEGA_STEP = 0.45
+#: ``a h`` aimed at on the bristle relaxation rate ``a = |xdot| sigma0 / g`` (RK4 damps by 0.375
+#: where the exact factor is 0.368), and the most an accepted substep reaches at any stage.
+BRISTLE_STEP = 1.0
+BRISTLE_LIMIT = 2.0
 
-    At least ``ceil(dt / max_substep)``; more when the bristle equation is stiff, so that
-    ``h |xdot| sigma0 / F_c <= 1`` (its eigenvalue is ``-|xdot|/g``; RK4 is stable to 2.78).
+
+class StepRefused(ArithmeticError):
+    """:func:`advance` cannot integrate the step within :data:`MAX_SUBSTEPS`; the message says
+    which rate made the substeps that short."""
+
+
+def stiffness_bounds(u, params):
+    """``(omega, damping)``: the largest oscillation frequency and damping rate [1/s] of the plant.
+
+    Linearised at rest (``a = 0``) the mass sees three springs in parallel, the oil column
+    ``4 beta_e A_c^2 / V_t``, the bristles ``sigma0`` (``z' = xdot`` like ``x'``) and the load
+    ``k_load`` (its magnitude: a negative spring is a growth rate ``sqrt(|k_load|/m_c)``), and the
+    dampers ``sigma1 + sigma2`` on the mass and leakage ``4 beta_e C_t / V_t`` on the pressure.
+    Sliding, the bristles add the relaxation rate ``a``, bounded per substep in :func:`advance`.
     """
-    n = math.ceil(dt / params["max_substep"] * (1.0 - 1e-12))
-    stiffness = abs(xdot) * params["sigma0"] / min(params["F_c"], params["F_s"])
-    return max(1, n, math.ceil(dt * stiffness))
+    k_load = load_inputs(u)[2]
+    k_p = 4.0 * params["beta_e"] / params["V_t"]
+    omega = math.sqrt((k_p * params["A_c"] ** 2 + params["sigma0"] + abs(k_load)) / params["m_c"])
+    damping = (params["sigma1"] + params["sigma2"]) / params["m_c"] + k_p * params["C_t"]
+    return omega, damping
+
+
+def largest_substep(u, params):
+    """The longest RK4 substep the stiffness allows before any motion: ``max_substep``, at most
+    ``OMEGA_STEP / omega`` and ``1 / damping`` (:func:`stiffness_bounds`)."""
+    omega, damping = stiffness_bounds(u, params)
+    h = min(params["max_substep"], OMEGA_STEP / omega)
+    return min(h, 1.0 / damping) if damping > 0.0 else h
 
 
 def advance(x, u, dt, params):
-    """Integrate the plant over ``dt`` with the inputs held, by fixed-step RK4.
+    r"""Integrate the plant over ``dt`` with the inputs held, by RK4 with step control.
 
     Parameters
     ----------
@@ -229,11 +267,42 @@ def advance(x, u, dt, params):
     tuple of 4 floats
         State at the end of the step.
 
+    Raises
+    ------
+    StepRefused
+        When the step would need more than :data:`MAX_SUBSTEPS` substeps; the message names the
+        rate that made them short. Nothing else is raised for finite inputs and parameters
+        within their domains (the Stribeck power cannot overflow: :func:`stribeck_decay`).
+
     Notes
     -----
-    The substep is ``dt / substep_count(...)`` (at most ``max_substep``). The right-hand side is
-    :func:`derivatives` written inline on local floats: this function is the hot path of every
-    simulation.
+    Classical RK4 is kept (4th order, 4 evaluations, the nominal 339 Hz mode at ``omega h`` =
+    0.44), but the substep ``h`` is chosen *inside* the step, before every substep, from three
+    rates:
+
+    * oscillation and damping (:func:`largest_substep`, fixed over the step since the inputs are
+      held): ``h <= max_substep``, ``omega h <= OMEGA_STEP``, ``damping h <= 1``;
+    * the bristles. Sliding at ``xdot``, ``dz/dt = xdot - a z`` with ``a = |xdot| sigma0 / g``
+      and ``g >= F_c / sigma0``, a real eigenvalue ``-a`` with ``a <= s |xdot|``, ``s = sigma0 /
+      F_c`` (2e5 s/m: 1 m/s is 2e5 1/s). RK4 is stable for ``a h <= 2.78``. The velocity grows
+      inside the substep: a rolling force of 1 MN on the piston at rest accelerates it at
+      500 m/s^2, so a substep chosen from ``xdot`` at its start (what this function did before,
+      once per communication step) runs through ``a h`` of several hundred and explodes. So
+      ``|xdot(t)| <= |xdot_0| + |xddot_0| h`` is used a priori: with ``w = s |xdot_0|`` and ``c =
+      s |xddot_0|`` (``xddot_0`` is the first stage, computed anyway) the condition
+      ``h (w + c h) <= BRISTLE_STEP`` gives ``h = 2 B / (w + sqrt(w^2 + 4 c B))``, and a
+      posteriori every stage velocity must satisfy ``s |xdot_stage| h <= BRISTLE_LIMIT``, else the
+      substep is halved and redone (first stage kept). A rejected substep leaves no trace.
+
+    The remaining interval is cut into equal substeps of at most the allowed length, re-planned
+    before every substep, so that the substeps shrink in a stiff transient and grow back after
+    it; at the defaults none of the bounds is active and the step is ``ceil(dt / max_substep)``
+    equal substeps, as before. The work is bounded by :data:`MAX_SUBSTEPS` (a step of more
+    would take longer than a host can wait for one call): beyond it, or when ``dt`` alone needs
+    more, :class:`StepRefused` is raised before any result is returned.
+
+    The right-hand side is :func:`derivatives` written inline on local floats: this function is
+    the hot path of every simulation.
     """
     x_c, xdot, p_L, z = x
     v, F_load, k_load, x_load = load_inputs(u)
@@ -242,54 +311,89 @@ def advance(x, u, dt, params):
     sigma0, sigma1, sigma2 = params["sigma0"], params["sigma1"], params["sigma2"]
     F_c, dF = params["F_c"], params["F_s"] - params["F_c"]
     inv_vs, expo = 1.0 / params["v_s"], params["stribeck_exponent"]
+    # |w / v_s| is capped where exp(-|w/v_s|^n) is already 0: the power can then not overflow
+    r_cap = 750.0 ** (1.0 / expo) if expo > 1.0 else math.inf
     k_p = 4.0 * params["beta_e"] / params["V_t"]
     q_L = load_flow(v, params)
-    n = substep_count(dt, xdot, params)
-    h = dt / n
-    h2, h6 = 0.5 * h, h / 6.0
-    exp = math.exp
+    h_cap = largest_substep(u, params)
+    if not dt / h_cap <= MAX_SUBSTEPS:
+        omega, damping = stiffness_bounds(u, params)
+        raise StepRefused(
+            f"a step of {dt:g} s needs {dt / h_cap:.3g} substeps of at most {h_cap:.3g} s "
+            f"(oscillation {omega:.4g} rad/s with k_load = {k_load:g} N/m, damping "
+            f"{damping:.3g} 1/s, max_substep = {params['max_substep']:g} s), more than the "
+            f"{MAX_SUBSTEPS} one step may take: shorten the communication step")
+    s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
+    exp, sqrt, ceil = math.exp, math.sqrt, math.ceil
+    t_left, tries = dt, 0
 
-    for _ in range(n):
-        # k1
+    while t_left > 0.0:
+        # k1 (independent of h)
         w = xdot
         a = abs(w)
-        zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(a * inv_vs) ** expo))
+        r = a * inv_vs
+        zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
         vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load - k_load * x_c) / m_c
         pd1 = k_p * (q_L - A_c * w - C_t * p_L)
-        # k2
-        w = xdot + h2 * vd1
-        zz = z + h2 * zd1
-        pp = p_L + h2 * pd1
-        a = abs(w)
-        zd2 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load
-               - k_load * (x_c + h2 * xdot)) / m_c
-        pd2 = k_p * (q_L - A_c * w - C_t * pp)
-        x2 = w
-        # k3
-        w = xdot + h2 * vd2
-        zz = z + h2 * zd2
-        pp = p_L + h2 * pd2
-        a = abs(w)
-        zd3 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load
-               - k_load * (x_c + h2 * x2)) / m_c
-        pd3 = k_p * (q_L - A_c * w - C_t * pp)
-        x3 = w
-        # k4
-        w = xdot + h * vd3
-        zz = z + h * zd3
-        pp = p_L + h * pd3
-        a = abs(w)
-        zd4 = w - a * sigma0 * zz / (F_c + dF * exp(-(a * inv_vs) ** expo))
-        vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load
-               - k_load * (x_c + h * x3)) / m_c
-        pd4 = k_p * (q_L - A_c * w - C_t * pp)
+        # the substep: equal pieces of the rest of the step, none longer than the rates allow
+        rate_w, rate_c = s_b * a, s_b * abs(vd1)
+        h = h_cap
+        if h * (rate_w + rate_c * h) > BRISTLE_STEP:
+            h = 2.0 * BRISTLE_STEP / (rate_w + sqrt(rate_w * rate_w + 4.0 * rate_c * BRISTLE_STEP))
+        h = t_left / ceil(t_left / h * (1.0 - 1e-12))
+        while True:
+            tries += 1
+            if tries > MAX_SUBSTEPS:
+                raise StepRefused(
+                    f"the step needs more than {MAX_SUBSTEPS} substeps: {dt - t_left:.3g} s into "
+                    f"it the piston moves at {xdot:.4g} m/s, where the bristle relaxation rate "
+                    f"|xdot| sigma0 / F_c = {s_b * abs(xdot):.3g} 1/s limits a substep to "
+                    f"{h:.3g} s (load F_load + k_load (x - x_load) = "
+                    f"{F_load + k_load * x_c:.4g} N); a shorter communication step or a "
+                    "smaller load")
+            h2, h6 = 0.5 * h, h / 6.0
+            # k2
+            w = xdot + h2 * vd1
+            zz = z + h2 * zd1
+            pp = p_L + h2 * pd1
+            a2 = abs(w)
+            r = a2 * inv_vs
+            zd2 = w - a2 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load
+                   - k_load * (x_c + h2 * xdot)) / m_c
+            pd2 = k_p * (q_L - A_c * w - C_t * pp)
+            x2 = w
+            # k3
+            w = xdot + h2 * vd2
+            zz = z + h2 * zd2
+            pp = p_L + h2 * pd2
+            a3 = abs(w)
+            r = a3 * inv_vs
+            zd3 = w - a3 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load
+                   - k_load * (x_c + h2 * x2)) / m_c
+            pd3 = k_p * (q_L - A_c * w - C_t * pp)
+            x3 = w
+            # k4
+            w = xdot + h * vd3
+            zz = z + h * zd3
+            pp = p_L + h * pd3
+            a4 = abs(w)
+            r = a4 * inv_vs
+            zd4 = w - a4 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load
+                   - k_load * (x_c + h * x3)) / m_c
+            pd4 = k_p * (q_L - A_c * w - C_t * pp)
+            # a posteriori: the bristle rate at every stage (a NaN fails the test as well)
+            if s_b * h * (a2 if a2 > a3 else a3) <= BRISTLE_LIMIT and s_b * h * a4 <= BRISTLE_LIMIT:
+                break
+            h *= 0.5
 
         x_c += h6 * (xdot + 2.0 * x2 + 2.0 * x3 + w)
         xdot += h6 * (vd1 + 2.0 * vd2 + 2.0 * vd3 + vd4)
         p_L += h6 * (pd1 + 2.0 * pd2 + 2.0 * pd3 + pd4)
         z += h6 * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
+        t_left -= h
     return x_c, xdot, p_L, z
 
 

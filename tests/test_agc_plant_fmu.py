@@ -208,3 +208,32 @@ def test_load_stiffness_inputs_follow_the_physics(harness):
         assert h.step(1e-3) == 0
         state = physics.advance(state, u, 1e-3, P)
     assert h.get("x", "xdot", "p_L", "z") == list(state)
+
+
+def test_a_rolling_force_of_meganewtons_from_rest_is_integrated(harness):
+    """1 MN from rest (an OverflowError before) and 8e5 N (-29.7 m/s after 1 ms before): the
+    FMU equals physics.advance, and settles on the leakage creep C_t p_L / A_c."""
+    for F_load in (8e5, 1e6):
+        h = harness(name=f"F{F_load:g}")
+        h.set(F_load=F_load)
+        state = (0.0, 0.0, 0.0, 0.0)
+        for _ in range(300):
+            assert h.step(1e-3) == 0, h.errors()
+            state = physics.advance(state, (0.0, F_load, 0.0, 0.0), 1e-3, P)
+        assert h.get("x", "xdot", "p_L", "z") == list(state)
+        x, xdot, p_L = h.get("x", "xdot", "p_L")
+        assert xdot == pytest.approx(-P["C_t"] * p_L / P["A_c"], rel=1e-3)
+
+
+def test_a_step_beyond_the_work_bound_is_discarded_with_its_cause(harness):
+    """1e9 N at 1 ms: Discard naming the bristle rate, nothing changed; shorter steps go on."""
+    h = harness()
+    held(h, 1.0, 0.01)
+    before = h.get("x", "xdot", "p_L", "z", "F_f")
+    h.set(F_load=1e9)
+    assert h.step(1e-3) == 2                                     # fmi2Discard
+    assert "bristle relaxation rate" in h.errors()[-1] and "state kept" in h.errors()[-1]
+    assert h.get("x", "xdot", "p_L", "z", "F_f") == before
+    for _ in range(10):
+        assert h.step(1e-5) == 0
+    assert all(map(math.isfinite, h.get("x", "xdot", "p_L", "z", "F_f")))

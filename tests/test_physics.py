@@ -106,11 +106,94 @@ def test_result_does_not_depend_on_the_communication_step():
     assert np.max(np.abs(coarse[:, 0] - fine[:, 0])) < 1e-8
 
 
-def test_substeps_respect_max_substep_and_bristle_stiffness():
-    assert physics.substep_count(1e-3, 0.0, P) == 5
-    assert physics.substep_count(1e-4, 0.0, P) == 1
-    fast = physics.substep_count(1e-3, 0.05, P)  # 50 mm/s: |xdot| sigma0 / F_c = 1e4 1/s
-    assert fast * 1.0 >= 1e-3 * 0.05 * P["sigma0"] / P["F_c"]
+def test_the_stiffness_bounds_are_the_linearised_rates():
+    omega, damping = physics.stiffness_bounds((0.0, 0.0, 3e9, 0.0), P)
+    k_oil = 4 * P["beta_e"] * P["A_c"] ** 2 / P["V_t"]
+    assert omega == pytest.approx(math.sqrt((k_oil + P["sigma0"] + 3e9) / P["m_c"]))
+    assert damping == pytest.approx((P["sigma1"] + P["sigma2"]) / P["m_c"]
+                                    + 4 * P["beta_e"] * P["C_t"] / P["V_t"])
+    # at the defaults max_substep decides; a stiff load shortens the substep to omega h = 0.45
+    assert physics.largest_substep((1.0, 0.0), P) == P["max_substep"]
+    stiff = physics.largest_substep((0.0, 0.0, 1e12, 0.0), P)
+    assert stiff * physics.stiffness_bounds((0.0, 0.0, 1e12, 0.0), P)[0] == pytest.approx(0.45)
+
+
+def test_nominal_step_is_equal_substeps_of_max_substep():
+    """At the defaults no bound is active: the step is 5 RK4 substeps of 0.2 ms, the same
+    result as a step of 0.2 ms taken five times."""
+    state, u = (1e-4, 6e-4, 2e5, 5e-6), (1.0, 5e4)
+    once = physics.advance(state, u, 1e-3, P)
+    fifths = state
+    for _ in range(5):
+        fifths = physics.advance(fifths, u, 2e-4, P)
+    assert once == pytest.approx(fifths, rel=1e-12, abs=1e-18)
+
+
+LSODA_ATOL = [1e-13, 1e-11, 1e-3, 1e-15]
+
+
+def lsoda(x0, u, t_end, params=P):
+    """The stiff reference: LSODA at rtol 1e-11 at every millisecond (Radau agrees with it to
+    1e-12 m on these cases: tests/test_physics.py::test_large_load_figures, run with -s)."""
+    sol = solve_ivp(lambda t, y: physics.derivatives(t, y, u, params), (0.0, t_end), x0,
+                    method="LSODA", rtol=1e-11, atol=LSODA_ATOL,
+                    t_eval=np.arange(1, round(t_end / 1e-3) + 1) * 1e-3)
+    return sol.y.T
+
+
+def held_steps(x0, u, t_end, dt=1e-3, params=P):
+    x, out = tuple(x0), []
+    for _ in range(round(t_end / dt)):
+        x = physics.advance(x, u, dt, params)
+        out.append(x)
+    return np.array(out)
+
+
+MOVING = (1.98e-3, 3.96e-3, 2.34e4, 5.04e-6)   # about where 5 V for 0.5 s from rest leaves it
+
+
+@pytest.mark.parametrize("start", [(0.0, 0.0, 0.0, 0.0), MOVING], ids=["rest", "moving"])
+@pytest.mark.parametrize("u", [(0.0, 1e5), (0.0, 1e6), (0.0, 3.6e6), (0.0, -2e6),
+                               (1.0, 2e5, 3e9, 1e-4)],
+                         ids=["100kN", "1MN", "3.6MN", "-2MN", "3e9N/m"])
+def test_large_loads_match_the_stiff_reference(start, u):
+    """A rolling force applied at once: the piston rings at 339 Hz through the bristles' stiff
+    range (|xdot| up to 0.7 m/s, bristle rate 1.5e5 1/s). Before the substep was chosen inside
+    the step, 7e5 N hung, 8e5 N gave -29.7 m/s and 1 MN an OverflowError."""
+    ours = held_steps(start, u, 0.02)
+    ref = lsoda(start, u, 0.02)
+    assert np.max(np.abs(ours[:, 0] - ref[:, 0])) < 5e-8           # m, measured 2.3e-8
+    assert np.max(np.abs(ours[:, 2] - ref[:, 2])) < 5e3            # Pa of up to 6e7
+
+
+@pytest.mark.parametrize("F_load", [7e5, 8e5, 9e5, 1e6, 1.5e6, -2e6, 1e8])
+def test_the_issue_cases_from_rest_settle_on_the_leakage_flow(F_load):
+    """Held from rest at v = 0 the load pressure settles at F_load / A_c (plus friction), and
+    the leakage C_t p_L lets the piston creep in at C_t p_L / A_c."""
+    x = held_steps((0.0, 0.0, 0.0, 0.0), (0.0, F_load), 0.3)[-1]
+    creep = -P["C_t"] * x[2] / P["A_c"]
+    assert x[1] == pytest.approx(creep, rel=1e-3)
+    friction = physics.steady_friction(x[1], P)
+    assert P["A_c"] * x[2] == pytest.approx(F_load + friction, rel=1e-5)   # 1 N left ringing
+
+
+def test_a_step_beyond_the_work_bound_is_refused_with_its_cause():
+    # 1e9 N from rest: 230 m/s within the first millisecond, a bristle rate of 5e7 1/s
+    with pytest.raises(physics.StepRefused, match=r"bristle relaxation rate .* 1/s"):
+        physics.advance((0.0, 0.0, 0.0, 0.0), (0.0, 1e9), 1e-3, P)
+    # shorter communication steps take it within the bound, finite
+    x = held_steps((0.0, 0.0, 0.0, 0.0), (0.0, 1e9), 1e-4, dt=1e-5)[-1]
+    assert all(map(math.isfinite, x)) and x[1] < -5.0
+    # a step so long that max_substep alone exceeds the bound: refused before any work
+    with pytest.raises(physics.StepRefused, match=r"needs 5e\+04 substeps .* max_substep"):
+        physics.advance((0.0, 0.0, 0.0, 0.0), (1.0, 0.0), 10.0, P)
+
+
+def test_a_steep_stribeck_curve_cannot_overflow():
+    steep = dict(P, stribeck_exponent=1e3)
+    assert physics.stribeck_force(0.05, P["F_c"], P["F_s"], P["v_s"], 1e3) == P["F_c"]
+    x = held_steps((0.0, 0.05, 0.0, 0.0), (5.0, 0.0), 0.01, params=steep)[-1]
+    assert all(map(math.isfinite, x))
 
 
 @pytest.mark.parametrize("name, value", [

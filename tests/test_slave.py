@@ -27,6 +27,12 @@ class Diverging(AgcPlant):
         self.xdot = math.nan
 
 
+class Refusing(AgcPlant):
+    def step(self, current_time, step_size):
+        self.x = 2.0                   # changed, then refused: must not survive
+        return "needs more work than one call may take"
+
+
 def started(cls=AgcPlant, **params):
     return started_in_process(cls, **params)
 
@@ -78,6 +84,15 @@ def test_a_non_finite_result_is_rolled_back():
     assert slave.do_step(0.0, 1e-3) is False
     assert slave._snapshot() == before and "xdot = nan" in errors(slave)[-1]
     assert slave._time == 0.0
+
+
+def test_a_step_the_model_refuses_keeps_the_state_and_logs_why():
+    slave = started(Refusing)
+    before = slave._snapshot()
+    assert slave.do_step(0.0, 1e-3) is False
+    assert slave._snapshot() == before and slave._time == 0.0
+    assert errors(slave)[-1] == ("doStep at t = 0.0 refused: needs more work than one call may "
+                                 "take; state kept")
 
 
 def test_communication_point_tolerance_accepts_host_rounding_only():
