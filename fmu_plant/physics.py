@@ -324,8 +324,10 @@ def advance(x, u, dt, params):
             f"{damping:.3g} 1/s, max_substep = {params['max_substep']:g} s), more than the "
             f"{MAX_SUBSTEPS} one step may take: shorten the communication step")
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
+    b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
     exp, sqrt, ceil = math.exp, math.sqrt, math.ceil
-    t_left, tries = dt, 0
+    n_left = ceil(dt / h_cap * (1.0 - 1e-12))
+    h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 
     while t_left > 0.0:
         # k1 (independent of h)
@@ -335,12 +337,19 @@ def advance(x, u, dt, params):
         zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
         vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load - k_load * x_c) / m_c
         pd1 = k_p * (q_L - A_c * w - C_t * p_L)
-        # the substep: equal pieces of the rest of the step, none longer than the rates allow
-        rate_w, rate_c = s_b * a, s_b * abs(vd1)
-        h = h_cap
-        if h * (rate_w + rate_c * h) > BRISTLE_STEP:
-            h = 2.0 * BRISTLE_STEP / (rate_w + sqrt(rate_w * rate_w + 4.0 * rate_c * BRISTLE_STEP))
-        h = t_left / ceil(t_left / h * (1.0 - 1e-12))
+        # the substep: equal pieces of the rest of the step, none longer than the rates allow;
+        # re-planned when the bristles need shorter ones, and after that until back at h_cap
+        acc, h = abs(vd1), h_plan
+        if replan or h * (a + acc * h) > b_step:
+            h = h_cap
+            if h * (a + acc * h) > b_step:
+                h = 2.0 * b_step / (a + sqrt(a * a + 4.0 * acc * b_step))
+            n_left = ceil(t_left / h * (1.0 - 1e-12))
+            h = h_plan = t_left / n_left
+            replan = h_plan < h_cap * (1.0 - 1e-9)
+        elif n_left == 1:
+            h = t_left              # land on dt exactly
+        a_limit = BRISTLE_LIMIT / (s_b * h)     # largest stage |xdot| an accepted substep may have
         while True:
             tries += 1
             if tries > MAX_SUBSTEPS:
@@ -385,15 +394,18 @@ def advance(x, u, dt, params):
                    - k_load * (x_c + h * x3)) / m_c
             pd4 = k_p * (q_L - A_c * w - C_t * pp)
             # a posteriori: the bristle rate at every stage (a NaN fails the test as well)
-            if s_b * h * (a2 if a2 > a3 else a3) <= BRISTLE_LIMIT and s_b * h * a4 <= BRISTLE_LIMIT:
+            if a2 <= a_limit and a3 <= a_limit and a4 <= a_limit:
                 break
             h *= 0.5
+            a_limit *= 2.0
+            replan = True
 
         x_c += h6 * (xdot + 2.0 * x2 + 2.0 * x3 + w)
         xdot += h6 * (vd1 + 2.0 * vd2 + 2.0 * vd3 + vd4)
         p_L += h6 * (pd1 + 2.0 * pd2 + 2.0 * pd3 + pd4)
         z += h6 * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
         t_left -= h
+        n_left -= 1
     return x_c, xdot, p_L, z
 
 
