@@ -134,6 +134,7 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.floats import exp_neg_power
 from fmu_common.variables import Var, check_parameters
 from fmu_controller.common import coefficients
 from fmu_controller import common, oil_column, prefilter
@@ -241,8 +242,8 @@ def dead_zone_inverse(u_d, theta1, theta2, theta3, theta4, e0):
 
 def stribeck_g(w, p):
     """``g(w) = (F_c + (F_s - F_c) exp(-|w/v_s|^n))/sigma0`` [m] with nominal values."""
-    return (p["F_c"] + (p["F_s"] - p["F_c"]) * math.exp(-abs(w / p["v_s"])
-                                                     ** p["stribeck_exponent"])) / p["sigma0"]
+    return (p["F_c"] + (p["F_s"] - p["F_c"]) * exp_neg_power(abs(w / p["v_s"]),
+                                                             p["stribeck_exponent"])) / p["sigma0"]
 
 
 def friction_estimate(s, x2, p):

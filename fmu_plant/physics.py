@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.floats import EXP_ZERO_ABOVE, exp_neg_power
 from fmu_common.variables import Var, check_parameters, defaults
 
 #: Plant parameters: name, unit, default, description, physical domain (INTERFACE.md).
@@ -128,16 +129,9 @@ def dead_zone(v, m_r, m_l, b_r, b_l):
     return 0.0
 
 
-def stribeck_decay(r, exponent):
-    """``exp(-r**exponent)`` for ``r >= 0``, 0 where the power would overflow (it is 0 there)."""
-    if r > 1.0 and exponent * math.log(r) > 700.0:
-        return 0.0
-    return math.exp(-r ** exponent)
-
-
 def stribeck_force(w, F_c, F_s, v_s, exponent):
     """Steady sliding friction magnitude ``F_c + (F_s - F_c) exp(-|w/v_s|^n)`` [N]."""
-    return F_c + (F_s - F_c) * stribeck_decay(abs(w / v_s), exponent)
+    return F_c + (F_s - F_c) * exp_neg_power(abs(w / v_s), exponent)
 
 
 def bristle_rate(xdot, z, params):
@@ -242,10 +236,15 @@ def stiffness_bounds(u, params):
 
 def largest_substep(u, params):
     """The longest RK4 substep the stiffness allows before any motion: ``max_substep``, at most
-    ``OMEGA_STEP / omega`` and ``1 / damping`` (:func:`stiffness_bounds`)."""
+    ``OMEGA_STEP / omega`` and ``1 / damping`` (:func:`stiffness_bounds`); 0 when a rate is not
+    finite (parameters at the ends of their domains, such as ``V_t`` = 5e-324)."""
     omega, damping = stiffness_bounds(u, params)
-    h = min(params["max_substep"], OMEGA_STEP / omega)
-    return min(h, 1.0 / damping) if damping > 0.0 else h
+    h = params["max_substep"]
+    if not omega * h <= OMEGA_STEP:         # written so that a NaN or inf rate gives h = 0
+        h = OMEGA_STEP / omega
+    if not damping * h <= 1.0:
+        h = 1.0 / damping
+    return h if h > 0.0 else 0.0
 
 
 def advance(x, u, dt, params):
@@ -272,7 +271,7 @@ def advance(x, u, dt, params):
     StepRefused
         When the step would need more than :data:`MAX_SUBSTEPS` substeps; the message names the
         rate that made them short. Nothing else is raised for finite inputs and parameters
-        within their domains (the Stribeck power cannot overflow: :func:`stribeck_decay`).
+        within their domains (the Stribeck power cannot overflow).
 
     Notes
     -----
@@ -312,17 +311,18 @@ def advance(x, u, dt, params):
     F_c, dF = params["F_c"], params["F_s"] - params["F_c"]
     inv_vs, expo = 1.0 / params["v_s"], params["stribeck_exponent"]
     # |w / v_s| is capped where exp(-|w/v_s|^n) is already 0: the power can then not overflow
-    r_cap = 750.0 ** (1.0 / expo) if expo > 1.0 else math.inf
+    r_cap = EXP_ZERO_ABOVE ** (1.0 / expo) if expo > 1.0 else math.inf
     k_p = 4.0 * params["beta_e"] / params["V_t"]
     q_L = load_flow(v, params)
     h_cap = largest_substep(u, params)
-    if not dt / h_cap <= MAX_SUBSTEPS:
+    if not dt <= MAX_SUBSTEPS * h_cap:
         omega, damping = stiffness_bounds(u, params)
         raise StepRefused(
-            f"a step of {dt:g} s needs {dt / h_cap:.3g} substeps of at most {h_cap:.3g} s "
+            f"a step of {dt:g} s needs {dt / h_cap if h_cap else math.inf:.3g} substeps of at most {h_cap:.3g} s "
             f"(oscillation {omega:.4g} rad/s with k_load = {k_load:g} N/m, damping "
             f"{damping:.3g} 1/s, max_substep = {params['max_substep']:g} s), more than the "
-            f"{MAX_SUBSTEPS} one step may take: shorten the communication step")
+            f"{MAX_SUBSTEPS} one step may take: shorten the communication step, or check the "
+            "parameters behind these rates")
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
     b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
     exp, sqrt, ceil = math.exp, math.sqrt, math.ceil

@@ -1,13 +1,25 @@
 """Shared fixtures: the project's FMUs, built once per test session into a temporary folder."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from orchestrator import build
 
 ROOT = Path(__file__).resolve().parent.parent
+
+# Property-based tests (hypothesis): deterministic and bounded in CI; a longer, random hunt with
+# AGC_HYPOTHESIS_PROFILE=sweep (AGC_HYPOTHESIS_EXAMPLES sets its number of examples per test).
+_SLOW_IS_FINE = [HealthCheck.too_slow, HealthCheck.data_too_large]
+settings.register_profile("ci", max_examples=40, derandomize=True, deadline=None,
+                          database=None, print_blob=True, suppress_health_check=_SLOW_IS_FINE)
+settings.register_profile("sweep", max_examples=int(os.environ.get("AGC_HYPOTHESIS_EXAMPLES", 2000)),
+                          deadline=None, database=None, print_blob=True,
+                          suppress_health_check=_SLOW_IS_FINE)
+settings.load_profile(os.environ.get("AGC_HYPOTHESIS_PROFILE", "ci"))
 #: model identifier -> build error text, for FMUs whose script exists but did not build
 BUILD_ERRORS: dict[str, str] = {}
 

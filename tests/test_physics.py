@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, strategies as st
 from scipy.integrate import solve_ivp
 
 from fmu_plant import physics
@@ -236,3 +237,46 @@ def test_two_inputs_mean_no_load_stiffness():
         physics.derivatives(0.0, state, (1.0, 5e4, 0.0, 0.0), P)
     assert physics.advance(state, (1.0, 5e4), 1e-3, P) == \
         physics.advance(state, (1.0, 5e4, 0.0, 123.0), 1e-3, P)
+
+
+# ---- property: any input in the declared ranges ---------------------------------------------
+def magnitudes(limit, low=-9.0):
+    """Either sign, every decade from 10**low up to ``limit``, its ends and 0."""
+    decades = st.builds(lambda sign, e: sign * 10.0 ** e, st.sampled_from((-1.0, 1.0)),
+                        st.floats(low, math.log10(limit)))
+    return st.one_of(st.just(0.0), st.sampled_from((-limit, limit)), decades)
+
+
+def declared_limits():
+    from fmu_plant.agc_plant_fmu import AgcPlant
+    return AgcPlant.INPUT_LIMITS
+
+
+@st.composite
+def plant_cases(draw):
+    limits = declared_limits()
+    u = tuple(draw(magnitudes(limits[name])) for name in physics.INPUT_NAMES)
+    specs = {s.name: s for s in physics.PARAMETERS}
+    params = dict(P)
+    for name in draw(st.lists(st.sampled_from(sorted(specs)), max_size=3, unique=True)):
+        spec = specs[name]
+        value = draw(st.one_of(st.floats(0.1, 10.0).map(lambda f: f * spec.start),
+                               magnitudes(spec.limit)))
+        params[name] = abs(value) if spec.domain in ("positive", "nonnegative") else \
+            -abs(value) if spec.domain == "nonpositive" else value
+    x0 = tuple(draw(st.one_of(st.just(0.0), magnitudes(bound)))
+               for bound in (1.0, 10.0, 1e8, 1e-5))
+    dt = draw(st.one_of(st.just(1e-3), st.floats(1e-6, 0.1)))
+    return x0, u, dt, params
+
+
+@given(plant_cases())
+def test_advance_returns_a_finite_state_or_refuses_for_any_declared_input(case):
+    x0, u, dt, params = case
+    assume(physics.validate_parameters(params) == [])
+    try:
+        x = physics.advance(x0, u, dt, params)
+    except physics.StepRefused as refusal:
+        assert "substeps" in str(refusal)
+        return
+    assert all(map(math.isfinite, x)), (x0, u, dt, x)
