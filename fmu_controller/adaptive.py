@@ -218,10 +218,11 @@ GAIN_SETS = {
 
 def validate(p) -> list[str]:
     """Every impossible value in ``p``: each domain of :data:`PARAMETERS` (negative gains,
-    ``e0 <= 0``, ``v_max <= 0``, ...), then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``."""
+    ``e0 <= 0``, ``v_max <= 0``, ...), the coefficients it divides by, then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``."""
     errors = check_parameters(PARAMETERS, p)
     if errors:
         return errors
+    errors.extend(common.coefficient_errors(p))
     if p["F_s"] < p["F_c"]:
         errors.append(f"F_s = {p['F_s']!r} must be >= F_c = {p['F_c']!r}")
     if p["proj_ratio"] < 1.0:

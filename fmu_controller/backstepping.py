@@ -81,8 +81,9 @@ GAIN_SETS = {
 
 
 def validate(p) -> list[str]:
-    """Nothing beyond the domains of :data:`PARAMETERS` (every gain and nominal value > 0)."""
-    return []
+    """Beyond the domains of :data:`PARAMETERS` (every gain and nominal value > 0): the
+    coefficients the law divides by (:func:`.common.coefficient_errors`)."""
+    return common.coefficient_errors(p)
 
 
 def reset(s, p, x_ref, x, xdot, p_L) -> None:

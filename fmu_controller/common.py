@@ -72,3 +72,17 @@ def coefficients(p):
     c = 4.0 * p["beta_e"] / (p["m_c"] * p["V_t"])
     return (c * p["A_c"] * p["D_p"] * p["K_m"], c * p["A_c"] ** 2,
             4.0 * p["beta_e"] * p["C_t"] / p["V_t"])
+
+
+def coefficient_errors(p) -> list[str]:
+    """Messages when the nominal values give an ``alpha1`` or ``alpha2`` that is not a positive
+    finite number, or an ``alpha3`` that is not finite: the backstepping laws divide by them.
+    Each value can be inside its domain and the product still under- or overflow (``A_c`` and
+    ``beta_e`` of 1e-200 make ``alpha1`` 0)."""
+    alpha1, alpha2, alpha3 = coefficients(p)
+    errors = [f"the nominal plant parameters give {name} = {value!r}, which must be a positive "
+              "finite number" for name, value in (("alpha1", alpha1), ("alpha2", alpha2))
+              if not 0.0 < value < float("inf")]
+    if not abs(alpha3) < float("inf"):
+        errors.append(f"the nominal plant parameters give alpha3 = {alpha3!r}, not finite")
+    return errors

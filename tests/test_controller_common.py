@@ -1,4 +1,5 @@
 """What the controllers share (fmu_controller.common) and the law-module interface they obey."""
+import importlib
 import importlib.util
 import math
 from types import SimpleNamespace
@@ -79,3 +80,14 @@ def test_state_space_coefficients_match_the_plant():
     assert alpha2 == pytest.approx(physics.hydraulic_natural_frequency(physics.DEFAULTS) ** 2)
     assert alpha1 / alpha2 == pytest.approx(p["D_p"] * p["K_m"] / p["A_c"])
     assert alpha3 == pytest.approx(4 * p["beta_e"] * p["C_t"] / p["V_t"])
+
+
+@pytest.mark.parametrize("law_name", ["backstepping", "adaptive"])
+def test_coefficients_that_underflow_are_impossible_parameters(law_name):
+    """A_c and beta_e of 7e-211 are each inside their domain, but alpha1 is 0.0, which the law
+    divides by (a ZeroDivisionError in doStep before: found by tests/test_fmu_properties.py)."""
+    law = importlib.import_module(f"fmu_controller.{law_name}")
+    p = {**defaults(law.PARAMETERS), "A_c": 7.46e-211, "beta_e": 7.46e-211}
+    errors = law.validate(p)
+    assert any("alpha1 = 0.0" in e for e in errors), errors
+    assert law.validate(defaults(law.PARAMETERS)) == []

@@ -280,3 +280,53 @@ def test_advance_returns_a_finite_state_or_refuses_for_any_declared_input(case):
         assert "substeps" in str(refusal)
         return
     assert all(map(math.isfinite, x)), (x0, u, dt, x)
+
+
+# ---- the figures the README quotes (run with -s to see them) --------------------------------
+def open_loop(segments, dt):
+    """States every 1 ms for ``segments`` = [(seconds, u), ...] held one after the other."""
+    x, out, per_ms = (0.0, 0.0, 0.0, 0.0), [], round(1e-3 / dt)
+    for seconds, u in segments:
+        for k in range(round(seconds / dt)):
+            x = physics.advance(x, u, dt, P)
+            if (k + 1) % per_ms == 0:
+                out.append(x)
+    return np.array(out)
+
+
+def reference(segments, method="LSODA"):
+    x, out = np.zeros(4), []
+    for seconds, u in segments:
+        n = round(seconds / 1e-3)
+        sol = solve_ivp(lambda t, y: physics.derivatives(t, y, u, P), (0.0, seconds), x,
+                        method=method, rtol=1e-11, atol=LSODA_ATOL,
+                        t_eval=np.arange(1, n + 1) * 1e-3)
+        out.append(sol.y.T)
+        x = sol.y[:, -1]
+    return np.vstack(out)
+
+
+def test_accuracy_figures():
+    """The README's accuracy claims, measured: 1 ms against 0.1 ms communication steps and
+    against LSODA/Radau at rtol 1e-11, open loop, max |x difference| over the run."""
+    cases = {
+        "1 V from rest, 3 s": [(3.0, (1.0, 0.0))],
+        "1 V, 50 kN from t = 1 s, 3 s": [(1.0, (1.0, 0.0)), (2.0, (1.0, 5e4))],
+        "1 MN from rest, 20 ms": [(0.02, (0.0, 1e6))],
+    }
+    figures = {}
+    for name, segments in cases.items():
+        coarse, fine = open_loop(segments, 1e-3), open_loop(segments, 1e-4)
+        ref = reference(segments)
+        figures[name] = (np.max(np.abs(coarse[:, 0] - fine[:, 0])),
+                         np.max(np.abs(coarse[:, 0] - ref[:, 0])))
+    radau = reference(cases["1 MN from rest, 20 ms"], "Radau")
+    lsoda_vs_radau = np.max(np.abs(reference(cases["1 MN from rest, 20 ms"])[:, 0] - radau[:, 0]))
+    print("\nopen loop, max |x| difference [m]   1 ms vs 0.1 ms   1 ms vs LSODA")
+    for name, (steps, ref) in figures.items():
+        print(f"  {name:32s} {steps:14.2e} {ref:14.2e}")
+    print(f"  LSODA vs Radau on 1 MN from rest: {lsoda_vs_radau:.1e} m")
+    assert figures["1 V from rest, 3 s"][1] < 3e-9                  # measured 8.0e-10
+    assert figures["1 V, 50 kN from t = 1 s, 3 s"][1] < 5e-8        # measured 1.2e-8
+    assert figures["1 MN from rest, 20 ms"][1] < 5e-8              # measured 7.9e-9
+    assert lsoda_vs_radau < 1e-11
