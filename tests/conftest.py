@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # Property-based tests (hypothesis): deterministic and bounded in CI; a longer, random hunt with
 # AGC_HYPOTHESIS_PROFILE=sweep (AGC_HYPOTHESIS_EXAMPLES sets its number of examples per test).
 _SLOW_IS_FINE = [HealthCheck.too_slow, HealthCheck.data_too_large]
-settings.register_profile("ci", max_examples=40, derandomize=True, deadline=None,
+settings.register_profile("ci", max_examples=100, derandomize=True, deadline=None,
                           database=None, print_blob=True, suppress_health_check=_SLOW_IS_FINE)
 settings.register_profile("sweep", max_examples=int(os.environ.get("AGC_HYPOTHESIS_EXAMPLES", 2000)),
                           deadline=None, database=None, print_blob=True,
