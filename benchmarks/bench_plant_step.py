@@ -28,6 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from fmpy.fmi1 import FMICallException
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -41,6 +43,8 @@ CASES = {
     "3.6 MN moving": ((1.98e-3, 3.96e-3, 2.34e4, 5.04e-6), (5.0, 3.6e6, 0.0, 0.0), 0.3),
     "100 MN from rest": ((0.0, 0.0, 0.0, 0.0), (0.0, 1e8, 0.0, 0.0), 0.1),
     "k_load 3e9 N/m, 200 kN": ((0.0, 0.0, 0.0, 0.0), (1.0, 2e5, 3e9, 1e-4), 0.3),
+    # the work bound: the first step is refused (Discard) after MAX_SUBSTEPS substeps
+    "1 GN from rest (refused)": ((0.0, 0.0, 0.0, 0.0), (0.0, 1e9, 0.0, 0.0), 0.001),
 }
 #: the cases the plant before issue 13 survives (7e5 N from rest hung it, 1 MN overflowed)
 BASELINE_CASES = ("nominal 1 V from rest", "nominal 1 V, 50 kN", "100 kN from rest",
@@ -95,7 +99,10 @@ class PhysicsRun:
         start = clock()
         for _ in range(self.steps):
             t = clock()
-            x = advance(x, self.u, 1e-3, self.params)
+            try:
+                x = advance(x, self.u, 1e-3, self.params)
+            except getattr(self.physics, "StepRefused", ()):
+                pass
             worst = max(worst, clock() - t)
         return (clock() - start) / self.steps, worst
 
@@ -131,8 +138,11 @@ class FmuRun:
         for _ in range(self.steps):
             t = clock()
             fmu.setReal(vrs, u)
-            fmu.doStep(currentCommunicationPoint=t_now, communicationStepSize=1e-3)
-            t_now += 1e-3
+            try:
+                fmu.doStep(currentCommunicationPoint=t_now, communicationStepSize=1e-3)
+                t_now += 1e-3
+            except FMICallException:     # a refused step (Discard): the time stays
+                pass
             worst = max(worst, clock() - t)
         return (clock() - start) / self.steps, worst
 
