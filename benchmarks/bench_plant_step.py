@@ -184,7 +184,7 @@ def main():
                     b_mean, b_worst = result[(layer, "baseline")]
                     line += f" {b_mean * 1e6:9.1f} {b_worst * 1e3:9.2f} {mean / b_mean:6.2f}"
                 else:
-                    line += f" {'(not run: the baseline hangs)':>32s}"
+                    line += f" {'(baseline hangs or overflows)':>32s}"
                 print(line)
 
 
