@@ -163,8 +163,11 @@ def test_large_loads_match_the_stiff_reference(start, u):
     the step, 7e5 N hung, 8e5 N gave -29.7 m/s and 1 MN an OverflowError."""
     ours = held_steps(start, u, 0.02)
     ref = lsoda(start, u, 0.02)
-    assert np.max(np.abs(ours[:, 0] - ref[:, 0])) < 5e-8           # m, measured 2.3e-8
-    assert np.max(np.abs(ours[:, 2] - ref[:, 2])) < 5e3            # Pa of up to 6e7
+    x_error, p_error = np.max(np.abs(ours - ref)[:, [0, 2]], axis=0)
+    print(f"\n{'moving' if start[1] else 'rest'} {u}: max |x - LSODA| {x_error:.2e} m, |p_L - LSODA| {p_error:.2e} Pa over 20 ms, "
+          f"peak |xdot| {np.max(np.abs(ref[:, 1])):.3g} m/s")
+    assert x_error < 5e-8           # m
+    assert p_error < 5e3            # Pa of up to 6e7
 
 
 @pytest.mark.parametrize("F_load", [7e5, 8e5, 9e5, 1e6, 1.5e6, -2e6, 1e8])
