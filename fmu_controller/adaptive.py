@@ -134,6 +134,7 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.floats import exp_neg_power
 from fmu_common.variables import Var, check_parameters
 from fmu_controller.common import coefficients
 from fmu_controller import common, oil_column, prefilter
@@ -217,10 +218,11 @@ GAIN_SETS = {
 
 def validate(p) -> list[str]:
     """Every impossible value in ``p``: each domain of :data:`PARAMETERS` (negative gains,
-    ``e0 <= 0``, ``v_max <= 0``, ...), then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``."""
+    ``e0 <= 0``, ``v_max <= 0``, ...), the coefficients it divides by, then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``."""
     errors = check_parameters(PARAMETERS, p)
     if errors:
         return errors
+    errors.extend(common.coefficient_errors(p))
     if p["F_s"] < p["F_c"]:
         errors.append(f"F_s = {p['F_s']!r} must be >= F_c = {p['F_c']!r}")
     if p["proj_ratio"] < 1.0:
@@ -241,8 +243,8 @@ def dead_zone_inverse(u_d, theta1, theta2, theta3, theta4, e0):
 
 def stribeck_g(w, p):
     """``g(w) = (F_c + (F_s - F_c) exp(-|w/v_s|^n))/sigma0`` [m] with nominal values."""
-    return (p["F_c"] + (p["F_s"] - p["F_c"]) * math.exp(-abs(w / p["v_s"])
-                                                     ** p["stribeck_exponent"])) / p["sigma0"]
+    return (p["F_c"] + (p["F_s"] - p["F_c"]) * exp_neg_power(abs(w / p["v_s"]),
+                                                             p["stribeck_exponent"])) / p["sigma0"]
 
 
 def friction_estimate(s, x2, p):
