@@ -1,144 +1,113 @@
-r"""Adaptive backstepping with LuGre observer and dead-zone inverse (paper Section 3).
+r"""Adaptive backstepping for the loop a mill has: any master, an encoder, a pressure transducer.
 
 Plain functions on floats: the FMU class ``adaptive_backstepping_fmu.py`` only registers the
-rows below and calls :func:`reset` and :func:`update`. Model (INTERFACE.md, signs from the
-physics; ``x1 = x``, ``x2 = xdot``, ``x3 = A_c p_L / m_c``, ``F = F_f + F_load``)::
+rows below and calls :func:`reset` and :func:`update`. Two paths share them:
 
-    x2' = x3 - F/m_c,   F_f = sigma0 z + sigma1 zeta + sigma2 x2,  zeta = z' = x2 - |x2|/g z
-    x3' = alpha1 u - alpha2 x2 - alpha3 x3,   u = DZ(v) = theta^T omega(v)
-    alpha1 = 4 beta_e A_c D_p K_m/(m_c V_t), alpha2 = 4 beta_e A_c^2/(m_c V_t), alpha3 = 4 beta_e C_t/V_t
-    theta = (m_r, m_r b_r, m_l, m_l b_l),  omega = (s_r v, -s_r, s_l v, -s_l)
+* ``state_feedback = 1`` (``GAIN_SETS["paper"]``, ``["paper_structure"]``, ``["full_state"]``):
+  the paper's law on the measured full state, :mod:`fmu_controller.adaptive_full_state` (its
+  derivation is there). Exact with ideal sensors and a matched ``sample_delay``; not robust to
+  either (below).
+* ``state_feedback = 0`` (the default): the same backstepping model evaluated on the shaped
+  reference (feedforward, noise-free), position feedback at the bandwidth the encoder noise
+  allows, the dead-zone inverse on the feedforward's branch, and the dead band learned from the
+  measured delivered volume with a dead zone in the adaptation. Derived below.
 
-Observer (sliding mode, paper eqs. 12-17). ``s_z = z1' + lambda1 z1``;
-``z_hat' = x2 - |x2|/g(x2) z_hat - mu0 sgn(s_z)``. Sign: an under-estimated bristle state
-(``z~ = z - z_hat > 0``) under-compensates friction, the piston lags, ``s_z < 0``; so ``-mu0
-sgn(s_z)`` raises ``z_hat`` and ``z~ z~' = -|x2|/g z~^2 + mu0 sgn(s_z) z~ <= 0`` while
-``sgn(s_z) = -sgn(z~)``. Stepped exactly over the sample (``a = |x2|/g`` held):
-``z_hat+ = z_hat e^{-a dt} + (x2 - mu0 sgn s_z)(1 - e^{-a dt})/a``; Euler is unstable for
-``a dt > 2``, i.e. above ~10 mm/s, which the load step produces.
+Why the full-state path fails in a real loop (measured, ``tests/test_control_targets.py``):
+its command contains ``beta (k3 + ...) A_c/m_c p_L`` (6.1e-6 V/Pa: 40 kPa of transducer noise
+is 0.24 V) and ``beta alpha2 xdot`` (1190 V per m/s: one 0.1 um encoder count per 1 ms sample
+is 0.12 V): the drive's noise at rest is 0.19 V; its z2-z3 pair near 1500 rad/s, half the
+Nyquist rate, leaves no phase for one more sample of delay (Jacobi: limit cycle at +-10 V
+unless ``sample_delay = 1``, and then unstable in a Gauss-Seidel master).
 
-Step 1: ``z1 = x1 - x_d``, ``x2d = x_d' - k1 z1``: ``V1 = z1^2/2``, ``V1' = -k1 z1^2 + z1 z2``.
+Default path (``state_feedback = 0``)
+-------------------------------------
+Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_t``)::
 
-Step 2: ``z2 = x2 - x2d``, ``x3d = x2d' - z1 - k2 z2 + (F_f_hat + F_load_hat)/m_c`` with
-``F_f_hat = sigma0_hat z_hat + sigma1_hat zeta_hat + sigma2_hat x2``. Then
-``z2' = z3 - z1 - k2 z2 - (s~0 z_hat + s~1 zeta_hat + s~2 x2)/m_c + (observer, load errors)``
-and ``V2 = V1 + z2^2/2 + sum s~i^2/(2 delta_i) + z~^2/2`` is made ``-k1 z1^2 - k2 z2^2 + z2 z3
-+ z~ z~'`` by ``sigma0_hat' = -delta0 z2 z_hat/m_c``, ``sigma1_hat' = -delta1 z2 zeta_hat/m_c``,
-``sigma2_hat' = -delta2 z2 x2/m_c`` (z2 > 0: moving too fast, friction over-compensated, lower it).
+    m_c x'' = A_c p_L - F_f - F_load,    p_L' = k_p (D_p K_m DZ(v) - A_c x' - C_t p_L)
 
-Step 3: ``z3 = x3 - x3d``. Desired rate and desired dead-zone output (beta = 1/alpha1)::
+1. *Reference model (backstepping with z1 = z2 = z3 = 0).* Along the shaped reference
+   ``x_d`` (prefilter, its three derivatives exact) the paper's virtual controls are
+   ``x2d = x_d'``, ``x3d = x_d'' + F_f(x_d')/m_c`` and the flow that makes ``z3' = 0`` is the
+   model's. Integrated over the interval ``I = [t_a, t_b]`` on which the command computed at
+   ``t_k`` acts, the volume balance ``d/dt (A_c x + p_L/k_p) = q - C_t p_L`` gives the exact
+   zero-order-hold flow::
 
-    nu  = alpha2_hat x2 - (1 - kappa) alpha2 z2 + alpha3_hat x3 + x3d' - k3 z3 - z2 - D_hat sgn z3
-    u_d = beta_hat nu,     v = DI(u_d) = phi_r (u_d + theta2_hat)/theta1_hat
-                                        + phi_l (u_d + theta4_hat)/theta3_hat,
-    phi_r = (1 + tanh(u_d/e0))/2 = e^{u/e0}/(e^{u/e0} + e^{-u/e0}),  phi_l = 1 - phi_r
+       q_ff = [A_c (x_d(t_b) - x_d(t_a)) + (p_d(t_b) - p_d(t_a))/k_p]/dt + C_t (p_d(t_a) + p_d(t_b))/2
+       p_d  = (m_c x_d'' + F_f,d)/A_c,   F_f,d = LuGre along x_d' (state z_hat, stepped exactly)
 
-(``alpha2`` in the kappa term is the nominal value, a constant). ``DZ(DI(u_d)) = u_d`` outside
-``|u_d| ~ e0``: ``u = theta_hat^T omega_hat + theta~^T omega_hat + d_N`` with ``omega_hat =
-(phi_r v, -phi_r, phi_l v, -phi_l)`` and ``|d_N|`` bounded (paper eq. 39). With ``alpha1
-beta_hat = 1 - alpha1 beta~``::
+   ``u_ff = q_ff/(D_p K_m)``. Nothing measured enters it: it carries no sensor noise. It is the
+   paper's ``x2d``, ``x3d`` and ``x3d'`` (velocity flow, pressure for acceleration and friction,
+   compressibility and leakage) without the z-feedback; the friction state along the reference
+   is the paper's bristle observer driven by ``x_d'`` instead of the noisy measured velocity.
+2. *Where the interval lies: one setting for every master.* ``t_a = t_k + d dt``, ``t_b = t_a
+   + dt`` with ``d = sample_delay``: 0 in a Gauss-Seidel master (controller, then plant), 1 in a
+   Jacobi one (libcosim, ecos) and in a Gauss-Seidel master that steps the plant first (seen
+   from the controller's clock). The default ``d = 0.5`` is at most half a sample off in any of
+   them: a timing error ``tau`` of the feedforward is a flow error ``A_c x_d'' tau``, which the
+   position loop below reduces by its sensitivity ``S(j w) ~ (w/Kv)(w/w_i)`` at the reference's
+   10 rad/s (about 0.05): measured 0.02 um of peak error for ``d`` = 0.5 in every coupling
+   against 0.009 um for the exact ``d`` (0.04 um for the wrong one).
+3. *Position feedback, noise-limited.* ``u_fb = Kp (x_d - x) + Ki int (x_d - x) dt`` (the
+   PID baseline's gains, conditional integration): the measured position is the only feedback.
+   Margins (discretised linear loop, sliding plant, zero-order hold, 1 ms, from
+   ``tests/test_adaptive.py``): the loop is stable up to ``Kp`` x2.7 (GS) and x2.1 (one more
+   sample, Jacobi), x1.9 / x1.5 with ``beta_e`` x0.8; the drive noise is ``Kp`` times the encoder
+   noise (0.1 um counts with 0.05 um noise: about 5 mV, the 10 mV budget at x2), so ``Kp`` stays
+   at 8e4 V/m: gain margin 2.1 over 0-1 sample of delay, and ``Kv = Kp D_p K_m/A_c = 67 1/s``.
+   The integral absorbs what the model lacks: the load (its leakage flow), friction and dead-band
+   errors. Pressure feedback is left out: a 40 kPa transducer noise at any useful damping gain
+   is more than 0.1 V of drive noise; leakage and ``sigma1`` damp the 339 Hz mode in 30 ms.
+4. *Dead-zone inverse on the feedforward's branch.* ``v = phi_r (u_d + theta2)/theta1 + (1 -
+   phi_r)(u_d + theta4)/theta3`` with ``u_d = u_ff + u_fb`` and ``phi_r = (1 + tanh(u_ff/e0))/2``:
+   the branch follows the sign of the noise-free flow (the direction the reference moves, held
+   at rest by the leakage of the friction pressure), never the sign of a noisy total command,
+   which at rest would flip the inverse across the 0.55 V band (the relay limit cycle).
+5. *Dead-band learning, with a dead zone in the adaptation.* Over a window of ``N =
+   learn_window`` samples the measured delivered volume is ``Q = dV + C_t int p_L dt`` with
+   ``V = A_c x + p_L/k_p`` at the two ends (exact whatever the mechanics); its noise is that of
+   two samples only, ``sqrt(2) (sigma_p/k_p)/(N dt D_p K_m)`` in volts of ``u``: 0.84 V/N for
+   40 kPa (0.017 V at N = 50). If every applied command of the window was on one branch of the
+   estimated dead zone, ``Q/(N dt D_p K_m)`` is compared with ``theta1 v_mean - theta2`` (or
+   ``theta3, theta4``); the normalised-gradient step of the full-state path moves the branch
+   (fraction ``1 - exp(-Gamma_u N dt)``) only when the error exceeds ``learn_dead_zone``
+   (0.05 V, three noise sigmas at N = 50). The dead zone is what keeps the estimates from
+   drifting on noise (Peterson & Narendra, IEEE TAC 1982): an update needs an error that noise
+   alone gives with probability 0.3 %, and each update moves towards the measured branch, so
+   over 60 s of noise at rest (no window qualifies: the command is inside the band) and in
+   motion the estimates stay where the data put them (``tests/test_control_targets.py``,
+   ``test_estimates_do_not_drift``); projection (``proj_ratio``) bounds them in any case. The
+   applied command of the window is ``(1 - d) v_k-1 + d v_k-2`` (``d = sample_delay``).
+6. *Load estimate (reported, not fed back).* ``F_load_hat`` follows ``A_c p_L - F_f,d - m_c
+   x_d''`` through a first-order filter of ``omega_L`` (20 rad/s: pressure noise 40 kPa becomes
+   0.4 kN). Fed back, any bandwidth the noise allows (< 300 rad/s) slows the load recovery that
+   the integral achieves (CONTROL-NOTES: 112-167 ms against 68 ms).
 
-    z3' = -(1 + (1-kappa) alpha2) z2 - k3 z3 - a~2 x2 - a~3 x3 - alpha1 beta~ nu
-          + alpha1 theta~^T omega_hat + alpha1 d_N - D_hat sgn z3
+The Lyapunov adaptation gains (``delta*``, ``gamma*``, ``Gamma``) act on ``z2``, ``z3``: the
+default path has none, so they are 0 and ``sigma*_hat``, ``beta_hat``, ``alpha*_hat`` and
+``D_hat`` stay at their nominal values (the full-state path says why its defaults keep them at
+0 too: in SI the regressors are so small that useful rates need gains of 1e21).
 
-Take ``V3 = V2 + c [z3^2 + alpha1 beta~^2/gamma1 + a~2^2/gamma2 + a~3^2/gamma3 + D~^2/gamma4
-+ alpha1 theta~^T Gamma^-1 theta~]/2`` with ``c = 1/(1 + (1-kappa) alpha2)``: the oil column's
-own coupling ``-(1-kappa) alpha2 z2`` cancels ``z2 z3`` of step 2 (kappa = 1, c = 1: the paper).
-Every ``~`` term of ``V3'`` vanishes (c cancels) with::
-
-    beta_hat'   = -gamma1 nu z3        (z3 > 0: delivered too much, beta too large)
-    alpha2_hat' = -gamma2 x2 z3,   alpha3_hat' = -gamma3 x3 z3
-    D_hat'      =  gamma4 |z3|   (D >= |alpha1 d_N|),   theta_hat' = Gamma omega_hat z3
-
-so ``V3' <= -k1 z1^2 - k2 z2^2 - c k3 z3^2 + z~ z~'``. ``Gamma`` is a scalar on
-``diag(1/V^2, 1, 1/V^2, 1)`` (theta1,3 are slopes, theta2,4 volts).
-
-x3d' is computed analytically, as the chain rule of ``x3d`` with the certainty-equivalence
-acceleration ``a2 = x3 - (F_f_hat + F_load_hat)/m_c`` and ``z_hat'`` without its switching part:
-``x3d' = x_d''' - (k1+k2)(a2 - x_d'') - (1 + k1 k2)(x2 - x_d') + F_f_hat'/m_c``. A command
-filter would add a lag and a state inside the fastest loop, next to a 339 Hz mode sampled at
-1 kHz; the model gives the derivative without delay (the switching term is left out: its
-derivative is impulsive). ``F_f_hat' = sigma0_hat z_hat' + sigma1_hat zeta_hat' + sigma2_hat
-a2`` with ``zeta_hat' = a2 (1 - sgn(x2) z_hat/g) - |x2|/g z_hat'``; the Stribeck slope ``g'``,
-the adaptation rates and ``F_load_hat'`` are left out (slow, or a step held for a sample).
-
-Extensions (CONTROL-NOTES; each off in ``GAIN_SETS["paper"]``):
-
-* ``kappa`` < 1: partial cancellation of the oil-column term (above; Lyapunov-exact).
-* Load / lumped-force estimate (``omega_L`` > 0): from ``x, xdot, p_L`` at two samples and the
-  exact ZOH model of ``(x, xdot, p_L)`` with ``(q, F)`` held (:mod:`.oil_column`; the volume
-  ``A_c x + p_L V_t/(4 beta_e)`` row gives ``q``, the ``xdot`` row ``F``; the leakage integral
-  is exact, a trapezoid is not: ``C_t p_L`` at 1.8 MPa is 1.7 V of flow). ``F_load_hat``
-  follows ``F - F_f_hat`` through a first-order filter of bandwidth ``omega_L`` (above 1e4
-  rad/s: the one-step value, unrealistic with sensor noise; the default 300 rad/s costs the
-  load step 38.5 instead of 35.8 um peak, 44.6 instead of 34.1 um with ``sample_delay`` = 1).
-  It enters ``x3d`` and ``a2``: ``z2' = ... - (F_load - F_load_hat)/m_c``, a disturbance that
-  decays as ``exp(-omega_L t)`` after a load step (zero one sample after it with the one-step
-  value) and absorbs friction-model errors; V2' gains ``-z2 (F_load - F_load_hat)/m_c``,
-  bounded and decaying.
-* Dead-band learning (``Gamma_u`` > 0): ``u_delivered = q/(D_p K_m)`` for the held ``v``
-  drives a normalised-gradient fit of ``theta`` on the estimated branch; the inverse then
-  never over-compensates the dead band (the relay that limit-cycles at x0.7 break points).
-* Projection: every estimate kept within a factor ``proj_ratio`` of its nominal value,
-  ``|z_hat| <= proj_ratio F_s/sigma0``, ``0 <= D_hat <= D_max``, break points keep their sign.
-
-Computation delay (``sample_delay`` = 1, Jacobi masters: libcosim, ``coupling="jacobi"``).
-Every slave steps from the outputs at ``t_k``, so over ``[t_k, t_k+1]`` the plant applies the
-previous output ``v_k-1`` (``s.v`` on entry to :func:`update`), and ``v_k`` only from
-``t_k+1``. The law is therefore evaluated one sample ahead: on the predicted state ``X^_k+1 =
-Phi X_k + G_q q^ + G_F F^`` (:func:`.oil_column.predict`, the same exact ZOH model as the load
-estimate, ``X = (x, xdot, p_L)`` measured at ``t_k``), with ``q^ = D_p K_m DZ_theta^(v_k-1)``
-(the sharp dead zone with the estimates, just refitted to the measured flow), ``F^ = F_f_hat +
-F_load_hat`` (the lumped force the load estimate recovered over the last step), the observer
-stepped to ``t_k+1`` first and the reference ``x_d(t_k+1)`` (the prefilter advanced first,
-``x_ref`` held, which is what it holds at ``t_k+1``). The flow measured over ``[t_k-1, t_k]``
-belongs to ``v_k-2``: ``v_last`` is the command applied, not the one computed. With the model
-exact the loop is the Gauss-Seidel loop one sample later: its eigenvalues are the Gauss-Seidel
-ones plus 0 (linear core: 0.873 both). The prediction error is small because it is one step,
-restarted from the measurement at every sample (not an open-loop model run): first order in the
-model error over one 1 ms step of the 339 Hz mode, e.g. with beta_e +20 % the mode is 9.5 %
-faster, 0.2 rad of phase over the step. Measured on the linear core (friction and dead band
-removed, no dead-band learning): stable over +-20 % beta_e with the slope known (radius <=
-0.98), but +20 % slope with +20 % beta_e reaches 1.11 (0.97 in Gauss-Seidel); in the full loop
-the dead-band learning refits the dead zone to the measured flow every sample (63 % of the
-error), which cancels most of the flow error of the prediction: all model-error targets hold
-(tests/test_control_targets.py). Without the predictor a Jacobi master gives 1.23 nominally (v
-saturates, ~1 mm off); the predictor in a Gauss-Seidel master (a sample too early) 1.17: the
-setting must match the master. Cost: one 3-row map and a second friction estimate, about 1.7 of
-12 us per sample.
-
-Gains (``"default"``, measured on the closed loop of ``orchestrator.direct``; radii and the
-kappa comparison with the one-step load estimate, omega_L = 1e9 rad/s):
-k1, k2, k3 = 120, 250, 410 1/s (the paper's ratios x10): on the loop's linear core
-(friction and dead band removed) sampled at 1 ms the spectral radius is 0.87 nominal and 0.98
-worst over +-20 % slope and beta_e; x1.25 already reaches 1.12, x2 is unstable nominally
-(1.17): the z2-z3 pair sits at ``sqrt((1-kappa) alpha2)`` ~ 1500 rad/s, near the 339 Hz mode
-and half the 3142 rad/s Nyquist rate. kappa = 0.5: 0.25-0.75 keeps the radius below 0.985,
-kappa = 1 gives 1.22 (unstable with +20 % slope and beta_e), kappa = 0 costs the load step
-(54 instead of 36 um; 54 instead of 38.5 at omega_L = 300). mu0 = 1e-5 m/s (the paper's 0.01
-read as mm/s), lambda1 = 13.
-The Lyapunov adaptation gains are 0 (each law is implemented and its sign checked in the
-tests): in SI the friction regressors are tiny (z2 ~ 10 um/s, z_hat ~ 5 um), so moving
-sigma0_hat by 10 %/s needs delta0 ~ 1e21; gamma1 = 1e-9, gamma2 = 1e8, Gamma = 1e-2 still meet
-every target but drift under the load step (alpha2_hat 3 % away from the truth on the
-nominal plant, b_l_hat to its bound), while the load and flow estimates already cancel
-those errors each sample. Gamma_u = 1e3 1/s (63 % of the flow error per sample) learns the
-dead band in a few samples; e0 = 1 mV (0.4 % of the dead band). With a 0.25 V dead band the
-static command per metre of error would be 3.2 kV/m, so without the inverse the band would
-cost 80 um.
-``GAIN_SETS["paper"]`` (Section 4 in SI; Gamma = 0 and e0 = 1 mV chosen, not given) fails:
-gamma1 = 0.02 drives beta_hat to its bound in 10 ms, mu0 = 0.01 m/s drives z_hat to its bound,
-and 3 V/m of position gain cannot hold the piston (tests/test_adaptive.py).
+``xdot`` is not used by the default path (it may be left unconnected or be an encoder
+difference); ``p_L`` only by the learning and the load estimate, ``x`` by everything.
 """
 from __future__ import annotations
 
 import math
 
 from fmu_common.variables import Var, check_parameters
+from fmu_controller import adaptive_full_state as full_state, common, prefilter
+from fmu_controller.adaptive_full_state import (  # noqa: F401 - the law's public helpers
+    clip, dead_zone_inverse, friction_estimate, learn_dead_zone, stribeck_g)
 from fmu_controller.common import coefficients
-from fmu_controller import common, oil_column, prefilter
 
 GAINS = (
+    Var("state_feedback", "1", 0.0, "1: the paper's law on the measured full state (needs ideal "
+        "x, xdot, p_L); 0: reference-model feedforward with position feedback (default)",
+        "nonnegative"),
+    Var("Kp", "V/m", 8.0e4, "Position feedback gain on x_d - x (state_feedback = 0)",
+        "nonnegative"),
+    Var("Ki", "V/(m.s)", 2.4e6, "Integral gain on x_d - x, conditional integration "
+        "(state_feedback = 0)", "nonnegative"),
     Var("k1", "1/s", 120.0, "Backstepping gain of step 1 (position error z1)", "positive"),
     Var("k2", "1/s", 250.0, "Backstepping gain of step 2 (velocity error z2)", "positive"),
     Var("k3", "1/s", 410.0, "Backstepping gain of step 3 (error z3 of x3 = A_c p_L/m_c)",
@@ -159,18 +128,24 @@ GAINS = (
     Var("Gamma", "s.V/m", 0.0, "Lyapunov adaptation gain of theta_hat (on diag(1/V2,1,1/V2,1))",
         "nonnegative"),
     Var("e0", "V", 1e-3, "Smoothing width of the dead-zone inverse phi_r, phi_l", "positive"),
-    Var("kappa", "1", 0.5, "Fraction of alpha2*z2 cancelled (1 = the paper)", "nonnegative"),
-    Var("omega_L", "rad/s", 300.0, "Bandwidth of the load-force estimate (0 = none, the paper)",
+    Var("kappa", "1", 0.5, "Fraction of alpha2*z2 cancelled (1 = the paper; full state)",
         "nonnegative"),
-    Var("Gamma_u", "1/s", 1e3, "Rate of dead-band learning from the measured delivered flow "
-                               "(0 = none, the paper)", "nonnegative"),
+    Var("omega_L", "rad/s", 20.0, "Bandwidth of the load-force estimate (0 = none, the paper)",
+        "nonnegative"),
+    Var("Gamma_u", "1/s", 10.0, "Rate of dead-band learning from the measured delivered flow "
+                                "(0 = none, the paper)", "nonnegative"),
+    Var("learn_window", "1", 50.0, "Samples per delivered-volume window of the dead-band "
+        "learning (state_feedback = 0)", "positive"),
+    Var("learn_dead_zone", "V", 0.05, "Dead zone of the dead-band learning: no update for a "
+        "flow error below it (state_feedback = 0)", "nonnegative"),
     Var("proj_ratio", "1", 4.0, "Projection: estimates stay within this factor of nominal",
         "positive"),
     Var("D_max", "m/s3", 1e3, "Projection bound of D_hat", "nonnegative"),
 )
 #: A property of the master, not a gain: kept out of GAIN_SETS so a gain set never resets it.
-SAMPLE_DELAY = Var("sample_delay", "1", 0.0, "Communication steps from a sample to the plant "
-                   "applying its command: 0 Gauss-Seidel master, 1 Jacobi (libcosim)",
+SAMPLE_DELAY = Var("sample_delay", "1", 0.5, "Steps from a sample to the plant applying its "
+                   "command: 0 Gauss-Seidel (controller first), 1 Jacobi or plant first; the "
+                   "default 0.5 serves every master (full state: >= 1 turns on the predictor)",
                    "nonnegative")
 PARAMETERS = (common.SHARED_PARAMETERS + common.NOMINAL_HYDRAULICS
               + common.NOMINAL_FRICTION_AND_DEAD_ZONE + GAINS + (SAMPLE_DELAY,))
@@ -182,10 +157,18 @@ STATES = common.PREFILTER_STATES + (
     Var("v_last", "V", 0.0, "Command the plant applies since the previous sample"),
     Var("dt_last", "s", 0.0, "Length of the previous step (0: no previous sample)"),
     Var("F_f_hat_last", "N", 0.0, "Friction estimate at the previous sample"),
+    Var("v_i", "V", 0.0, "Integral action Ki int (x_d - x) dt (state_feedback = 0)"),
+    Var("win_count", "1", 0.0, "Samples in the current learning window"),
+    Var("win_volume", "m3", 0.0, "A_c x + p_L/k_p at the start of the learning window"),
+    Var("win_leak", "m3", 0.0, "Leakage volume C_t int p_L dt over the learning window"),
+    Var("win_v_sum", "V", 0.0, "Sum of the applied commands over the learning window"),
+    Var("win_branch", "1", 0.0, "Branch of every command of the window: 1 right, -1 left, "
+        "0 mixed"),
 )
 
 OUTPUTS = (
-    Var("z_hat", "m", 0.0, "Observer estimate of the LuGre bristle deflection z"),
+    Var("z_hat", "m", 0.0, "Estimate of the LuGre bristle deflection z (state_feedback = 0: "
+        "along the reference)"),
     Var("sigma0_hat", "N/m", 0.0, "Estimate of sigma0"),
     Var("sigma1_hat", "N.s/m", 0.0, "Estimate of sigma1"),
     Var("sigma2_hat", "N.s/m", 0.0, "Estimate of sigma2"),
@@ -198,14 +181,19 @@ OUTPUTS = (
     Var("theta3_hat", "1", 0.0, "Estimate of m_l"),
     Var("theta4_hat", "V", 0.0, "Estimate of m_l*b_l"),
     Var("F_load_hat", "N", 0.0, "Estimate of the load (lumped force minus friction estimate)"),
-    Var("u_delivered", "V", 0.0, "Dead-zone output over the last step, from measured flow"),
+    Var("u_delivered", "V", 0.0, "Dead-zone output from the measured flow (last window)"),
+    Var("u_ff", "V", 0.0, "Feedforward dead-zone output along the reference"),
 )
 
 _PAPER = dict(k1=12.0, k2=25.0, k3=41.0, mu0=0.01, lambda1=13.0, delta0=0.05, delta1=0.03,
               delta2=0.08, gamma1=0.02, gamma2=0.04, gamma3=0.02, gamma4=0.05, Gamma=0.0,
-              e0=1e-3, kappa=1.0, omega_L=0.0, Gamma_u=0.0)
+              e0=1e-3, kappa=1.0, omega_L=0.0, Gamma_u=0.0, state_feedback=1.0)
 GAIN_SETS = {
     "default": {spec.name: spec.start for spec in GAINS},
+    # The full-state law tuned on ideal sensors (the previous default; fmu_controller.
+    # adaptive_full_state): 0.06 um with exact measurements, not in a real loop.
+    "full_state": dict({spec.name: spec.start for spec in GAINS}, state_feedback=1.0,
+                       omega_L=300.0, Gamma_u=1e3),
     # Section 4 read in SI; Gamma and e0 are not given: no theta adaptation, e0 = 1 mV.
     "paper": dict(_PAPER),
     # The paper's structure (kappa = 1, no load estimate, no dead-band learning) with gains
@@ -217,7 +205,8 @@ GAIN_SETS = {
 
 def validate(p) -> list[str]:
     """Every impossible value in ``p``: each domain of :data:`PARAMETERS` (negative gains,
-    ``e0 <= 0``, ``v_max <= 0``, ...), then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``."""
+    ``e0 <= 0``, ``v_max <= 0``, ...), then ``F_s >= F_c``, ``proj_ratio >= 1``, ``kappa <= 1``,
+    ``state_feedback`` 0 or 1, ``sample_delay`` in [0, 1], a whole ``learn_window``."""
     errors = check_parameters(PARAMETERS, p)
     if errors:
         return errors
@@ -227,66 +216,34 @@ def validate(p) -> list[str]:
         errors.append(f"proj_ratio = {p['proj_ratio']!r} must be >= 1")
     if p["kappa"] > 1.0:
         errors.append(f"kappa = {p['kappa']!r} must be <= 1 (more is positive feedback)")
-    if p["sample_delay"] not in (0.0, 1.0):
-        errors.append(f"sample_delay = {p['sample_delay']!r} must be 0 (Gauss-Seidel master) "
-                      "or 1 (Jacobi master)")
+    if p["state_feedback"] not in (0.0, 1.0):
+        errors.append(f"state_feedback = {p['state_feedback']!r} must be 0 (reference model "
+                      "and position feedback) or 1 (the paper's full-state law)")
+    if not 0.0 <= p["sample_delay"] <= 1.0:
+        errors.append(f"sample_delay = {p['sample_delay']!r} must be within [0, 1]: 0 "
+                      "Gauss-Seidel master, 1 Jacobi master, 0.5 either")
+    if p["learn_window"] != int(p["learn_window"]):
+        errors.append(f"learn_window = {p['learn_window']!r} must be a whole number of samples")
     return errors
 
 
-def dead_zone_inverse(u_d, theta1, theta2, theta3, theta4, e0):
-    """Smooth inverse ``(v, phi_r)`` of the dead zone for the desired output ``u_d`` [V]."""
-    phi_r = 0.5 * (1.0 + math.tanh(u_d / e0))
-    return (phi_r * (u_d + theta2) / theta1 + (1.0 - phi_r) * (u_d + theta4) / theta3), phi_r
-
-
-def stribeck_g(w, p):
-    """``g(w) = (F_c + (F_s - F_c) exp(-|w/v_s|^n))/sigma0`` [m] with nominal values."""
-    return (p["F_c"] + (p["F_s"] - p["F_c"]) * math.exp(-abs(w / p["v_s"])
-                                                     ** p["stribeck_exponent"])) / p["sigma0"]
-
-
-def friction_estimate(s, x2, p):
-    """``(F_f_hat, zeta_hat, |x2|/g, g)``: LuGre with the observer's ``z_hat`` and ``sigma_hat``."""
-    g = stribeck_g(x2, p)
-    a_z = abs(x2) / g
-    zeta = x2 - a_z * s.z_hat
-    return s.sigma0_hat * s.z_hat + s.sigma1_hat * zeta + s.sigma2_hat * x2, zeta, a_z, g
-
-
-def _clip(value, low, high):
-    return low if value < low else high if value > high else value
-
-
 def reset(s, p, x_ref, x, xdot, p_L) -> None:
-    """Estimates at their nominal values, prefilter at rest on ``x_ref``, command 0."""
-    prefilter.store(s, prefilter.at_rest(x_ref))
+    """Estimates at their nominal values, command 0; the prefilter at rest on the *measured*
+    ``x`` (bumpless start: a set-point ``x_ref`` given as a start value is approached along the
+    prefilter from where the piston is, never stepped)."""
+    prefilter.store(s, prefilter.at_rest(x))
     alpha1, alpha2, alpha3 = coefficients(p)
-    s.z_hat, s.D_hat, s.F_load_hat, s.u_delivered = 0.0, 0.0, 0.0, 0.0
+    s.z_hat, s.D_hat, s.F_load_hat, s.u_delivered, s.u_ff = 0.0, 0.0, 0.0, 0.0, 0.0
     s.sigma0_hat, s.sigma1_hat, s.sigma2_hat = p["sigma0"], p["sigma1"], p["sigma2"]
     s.beta_hat, s.alpha2_hat, s.alpha3_hat = 1.0 / alpha1, alpha2, alpha3
     s.theta1_hat, s.theta2_hat = p["m_r"], p["m_r"] * p["b_r"]
     s.theta3_hat, s.theta4_hat = p["m_l"], p["m_l"] * p["b_l"]
     s.x_last, s.xdot_last, s.p_L_last, s.v_last, s.dt_last = x, xdot, p_L, 0.0, 0.0
     s.F_f_hat_last = friction_estimate(s, xdot, p)[0]
+    s.v_i = 0.0
+    _restart_window(s, p, x, p_L)
     s.v = 0.0
     s.e = x - s.x_d
-
-
-def _learn_dead_zone(s, p, v, u_meas, gain):
-    """Normalised-gradient fit of theta to ``u_meas = DZ(v)`` on the branch ``v`` is on."""
-    r = p["proj_ratio"]
-    if v >= s.theta2_hat / s.theta1_hat:
-        err = u_meas - (s.theta1_hat * v - s.theta2_hat)
-        g = gain * err / (1.0 + v * v)
-        m = _clip(s.theta1_hat + g * v, p["m_r"] / r, p["m_r"] * r)
-        b = _clip((s.theta2_hat - g) / m, 0.0, p["b_r"] * r)
-        s.theta1_hat, s.theta2_hat = m, m * b
-    elif v <= s.theta4_hat / s.theta3_hat:
-        err = u_meas - (s.theta3_hat * v - s.theta4_hat)
-        g = gain * err / (1.0 + v * v)
-        m = _clip(s.theta3_hat + g * v, p["m_l"] / r, p["m_l"] * r)
-        b = _clip((s.theta4_hat - g) / m, p["b_l"] * r, 0.0)
-        s.theta3_hat, s.theta4_hat = m, m * b
 
 
 def update(s, p, x_ref, x, xdot, p_L, dt) -> None:
@@ -296,114 +253,112 @@ def update(s, p, x_ref, x, xdot, p_L, dt) -> None:
     ----------
     s : attribute container
         Holds :data:`STATES`, :data:`OUTPUTS`, ``v``, ``x_d``, ``e`` (plain floats); on entry
-        ``s.v`` is the previous output (with ``sample_delay = 1`` the command now applied).
+        ``s.v`` is the previous output.
     p : mapping
         Values of :data:`PARAMETERS` by name.
     x_ref, x, xdot, p_L : float
-        Raw set-point [m] and measurements [m, m/s, Pa] sampled at ``t``.
+        Raw set-point [m] and measurements [m, m/s, Pa] sampled at ``t`` (``xdot`` unused by
+        the default path).
     dt : float
-        Step length [s]; ``s.v`` is applied over ``[t, t+dt]`` (``sample_delay = 0``) or over
-        the next step (``sample_delay = 1``).
+        Step length [s].
     """
-    A_c, m_c, r = p["A_c"], p["m_c"], p["proj_ratio"]
-    alpha1, alpha2, alpha3 = coefficients(p)
-    k1, k2, k3 = p["k1"], p["k2"], p["k3"]
-    xd0, xd1, xd2, xd3 = prefilter.load(s)
+    if p["state_feedback"]:
+        full_state.update(s, p, x_ref, x, xdot, p_L, dt)
+        return
+    _update_reference_model(s, p, x_ref, x, p_L, dt)
 
-    F_f, zeta, a_z, g = friction_estimate(s, xdot, p)
 
-    # Delivered flow and lumped force over the last step, from the measurements.
-    h = s.dt_last
-    if h > 0.0:
-        q, F = oil_column.flow_and_force(p, s.x_last, s.xdot_last, s.p_L_last, x, xdot, p_L, h)
-        s.u_delivered = q / (p["D_p"] * p["K_m"])
-        if p["Gamma_u"] > 0.0:
-            _learn_dead_zone(s, p, s.v_last, s.u_delivered, 1.0 - math.exp(-p["Gamma_u"] * h))
-        if p["omega_L"] > 0.0:
-            F_load_meas = F - 0.5 * (F_f + s.F_f_hat_last)
-            s.F_load_hat += (1.0 - math.exp(-p["omega_L"] * h)) * (F_load_meas - s.F_load_hat)
-    F_hat = F_f + s.F_load_hat
+def friction_along_reference(z, w, p):
+    """LuGre ``F_f`` [N] with bristle state ``z`` at velocity ``w`` (nominal, estimated sigmas)."""
+    return (p["sigma0"] * z + p["sigma1"] * (w - abs(w) / stribeck_g(w, p) * z)
+            + p["sigma2"] * w)
 
-    # Observer to t+dt, stepped exactly with |x2|/g held, on the measured surface; stored
-    # before the law when the law runs on t+dt, after the adaptive laws (old z_hat) otherwise.
-    z1 = x - xd0
-    e1 = xdot - xd1
-    s.e = z1
-    s_z = e1 + p["lambda1"] * z1
-    drive = xdot - p["mu0"] * (1.0 if s_z > 0.0 else -1.0 if s_z < 0.0 else 0.0)
-    decay = a_z * dt
-    gain = dt if decay < 1e-9 else -math.expm1(-decay) / a_z
-    z_max = r * p["F_s"] / p["sigma0"]
-    z_next = _clip(s.z_hat * math.exp(-decay) + drive * gain, -z_max, z_max)
 
-    x1, x2, pL = x, xdot, p_L
-    delayed = p["sample_delay"] > 0.0
-    if delayed:
-        # Predictor: the plant applies the previous output v_held over [t, t+dt]; the law
-        # runs on the state and reference predicted for t+dt, when its command takes over.
-        v_held = s.v
-        if v_held >= s.theta2_hat / s.theta1_hat:
-            u_held = s.theta1_hat * v_held - s.theta2_hat
-        elif v_held <= s.theta4_hat / s.theta3_hat:
-            u_held = s.theta3_hat * v_held - s.theta4_hat
+def feedforward(p, r, x_ref, z, dt):
+    """``(u_ff [V], z at t_b, F_f,d at t_a [N])`` on ``[t_a, t_b]``, ``t_a = t + d dt``.
+
+    ``r`` is the prefilter state at ``t`` (with ``x_ref`` held), ``z`` the reference bristle
+    state at ``t_a``: the exact ZOH volume balance of step 1 of the module docstring.
+    """
+    omega, A_c, m_c = p["ref_omega"], p["A_c"], p["m_c"]
+    lead = p["sample_delay"] * dt
+    r_a = prefilter.step(r, x_ref, omega, lead) if lead > 0.0 else r
+    r_b = prefilter.step(r_a, x_ref, omega, dt)
+    w = (r_b[0] - r_a[0]) / dt                  # mean reference velocity over the interval
+    decay = abs(w) / stribeck_g(w, p) * dt
+    z_b = z * math.exp(-decay) + (w * dt * -math.expm1(-decay) / decay if decay > 1e-12
+                                  else w * dt)
+    F_a = friction_along_reference(z, r_a[1], p)
+    p_a = (m_c * r_a[2] + F_a) / A_c
+    p_b = (m_c * r_b[2] + friction_along_reference(z_b, r_b[1], p)) / A_c
+    k_p = 4.0 * p["beta_e"] / p["V_t"]
+    q = (A_c * (r_b[0] - r_a[0]) + (p_b - p_a) / k_p) / dt + p["C_t"] * 0.5 * (p_a + p_b)
+    return q / (p["D_p"] * p["K_m"]), z_b, F_a
+
+
+def _volume(p, x, p_L):
+    return p["A_c"] * x + p_L * p["V_t"] / (4.0 * p["beta_e"])
+
+
+def _branch(s, v):
+    """1 if ``v`` is on the estimated right branch of the dead zone, -1 left, 0 inside."""
+    if v >= s.theta2_hat / s.theta1_hat:
+        return 1.0
+    return -1.0 if v <= s.theta4_hat / s.theta3_hat else 0.0
+
+
+def _restart_window(s, p, x, p_L):
+    s.win_count, s.win_leak, s.win_v_sum, s.win_branch = 0.0, 0.0, 0.0, 0.0
+    s.win_volume = _volume(p, x, p_L)
+
+
+def _learn(s, p, x, p_L, dt):
+    """Step 5: the window of delivered volume, and the dead-band update when it is full."""
+    d = p["sample_delay"]
+    applied = (1.0 - d) * s.v + d * s.v_last    # s.v: the output of the previous sample
+    branch = _branch(s, applied)
+    if s.win_count == 0.0:
+        s.win_branch = branch
+    elif branch != s.win_branch:
+        s.win_branch = 0.0
+    s.win_count += 1.0
+    s.win_leak += p["C_t"] * 0.5 * (s.p_L_last + p_L) * dt
+    s.win_v_sum += applied
+    if s.win_count < p["learn_window"]:
+        return
+    span = s.win_count * dt
+    s.u_delivered = ((_volume(p, x, p_L) - s.win_volume + s.win_leak)
+                     / (span * p["D_p"] * p["K_m"]))
+    if s.win_branch and p["Gamma_u"] > 0.0:
+        v_mean = s.win_v_sum / s.win_count
+        if s.win_branch > 0.0:
+            error = s.u_delivered - (s.theta1_hat * v_mean - s.theta2_hat)
         else:
-            u_held = 0.0
-        x1, x2, pL = oil_column.predict(p, x, xdot, p_L, p["D_p"] * p["K_m"] * u_held, F_hat,
-                                        dt)
-        s.z_hat = z_next
-        prefilter.advance(s, x_ref, p["ref_omega"], dt)
-        xd0, xd1, xd2, xd3 = prefilter.load(s)
-        F_f_law, zeta, a_z, g = friction_estimate(s, x2, p)
-        F_hat = F_f_law + s.F_load_hat
-        z1 = x1 - xd0
-        e1 = x2 - xd1
-    x3 = A_c * pL / m_c
+            error = s.u_delivered - (s.theta3_hat * v_mean - s.theta4_hat)
+        if abs(error) > p["learn_dead_zone"]:
+            learn_dead_zone(s, p, v_mean, s.u_delivered, -math.expm1(-p["Gamma_u"] * span))
+    _restart_window(s, p, x, p_L)
 
-    # Backstepping steps 1-3.
-    z2 = e1 + k1 * z1
-    x3d = xd2 - k1 * e1 - z1 - k2 * z2 + F_hat / m_c
-    z3 = x3 - x3d
-    a2 = x3 - F_hat / m_c                    # certainty-equivalence acceleration
-    zdot_c = x2 - a_z * s.z_hat              # observer rate without the switching part
-    sgn2 = 1.0 if x2 > 0.0 else -1.0 if x2 < 0.0 else 0.0
-    zeta_dot = a2 - sgn2 * a2 / g * s.z_hat - a_z * zdot_c
-    F_f_dot = s.sigma0_hat * zdot_c + s.sigma1_hat * zeta_dot + s.sigma2_hat * a2
-    x3d_dot = xd3 - (k1 + k2) * (a2 - xd2) - (1.0 + k1 * k2) * e1 + F_f_dot / m_c
-    sgn3 = 1.0 if z3 > 0.0 else -1.0 if z3 < 0.0 else 0.0
-    nu = (s.alpha2_hat * x2 - (1.0 - p["kappa"]) * alpha2 * z2 + s.alpha3_hat * x3
-          + x3d_dot - k3 * z3 - z2 - s.D_hat * sgn3)
-    u_d = s.beta_hat * nu
-    v, phi_r = dead_zone_inverse(u_d, s.theta1_hat, s.theta2_hat, s.theta3_hat, s.theta4_hat,
-                                 p["e0"])
+
+def _update_reference_model(s, p, x_ref, x, p_L, dt):
+    """The default path (module docstring, steps 1-6)."""
+    r = prefilter.load(s)
+    if s.dt_last > 0.0:
+        _learn(s, p, x, p_L, s.dt_last)
+    u_ff, z_next, F_f = feedforward(p, r, x_ref, s.z_hat, dt)
+    eps = r[0] - x
+    u_d = u_ff + p["Kp"] * eps + s.v_i
+    phi_r = 0.5 * (1.0 + math.tanh(u_ff / p["e0"]))
+    v = (phi_r * (u_d + s.theta2_hat) / s.theta1_hat
+         + (1.0 - phi_r) * (u_d + s.theta4_hat) / s.theta3_hat)
     v_max = p["v_max"]
-    s.v = _clip(v, -v_max, v_max)
-
-    # Adaptive laws (Euler over dt) with projection.
-    dm = dt / m_c
-    s.sigma0_hat = _clip(s.sigma0_hat - p["delta0"] * z2 * s.z_hat * dm,
-                         p["sigma0"] / r, p["sigma0"] * r)
-    s.sigma1_hat = _clip(s.sigma1_hat - p["delta1"] * z2 * zeta * dm,
-                         p["sigma1"] / r, p["sigma1"] * r)
-    s.sigma2_hat = _clip(s.sigma2_hat - p["delta2"] * z2 * x2 * dm,
-                         p["sigma2"] / r, p["sigma2"] * r)
-    s.beta_hat = _clip(s.beta_hat - p["gamma1"] * nu * z3 * dt, 1.0 / (alpha1 * r), r / alpha1)
-    s.alpha2_hat = _clip(s.alpha2_hat - p["gamma2"] * x2 * z3 * dt, alpha2 / r, alpha2 * r)
-    s.alpha3_hat = _clip(s.alpha3_hat - p["gamma3"] * x3 * z3 * dt, 0.0, alpha3 * r)
-    s.D_hat = _clip(s.D_hat + p["gamma4"] * abs(z3) * dt, 0.0, p["D_max"])
-    if p["Gamma"] > 0.0:
-        gz = p["Gamma"] * z3 * dt
-        m_r = _clip(s.theta1_hat + gz * phi_r * v, p["m_r"] / r, p["m_r"] * r)
-        b_r = _clip((s.theta2_hat - gz * phi_r) / m_r, 0.0, p["b_r"] * r)
-        m_l = _clip(s.theta3_hat + gz * (1.0 - phi_r) * v, p["m_l"] / r, p["m_l"] * r)
-        b_l = _clip((s.theta4_hat - gz * (1.0 - phi_r)) / m_l, p["b_l"] * r, 0.0)
-        s.theta1_hat, s.theta2_hat, s.theta3_hat, s.theta4_hat = m_r, m_r * b_r, m_l, m_l * b_l
-
-    # Memory of the measured sample; v_last: the command the plant applies until t+dt.
-    s.x_last, s.xdot_last, s.p_L_last, s.dt_last = x, xdot, p_L, dt
-    s.F_f_hat_last = F_f
-    if delayed:
-        s.v_last = v_held
-    else:
-        s.z_hat = z_next
-        s.v_last = s.v
-        prefilter.advance(s, x_ref, p["ref_omega"], dt)
+    s.v_last = s.v
+    s.v = clip(v, -v_max, v_max)
+    if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
+        s.v_i += p["Ki"] * eps * dt
+    if p["omega_L"] > 0.0:
+        F_meas = p["A_c"] * p_L - F_f - p["m_c"] * r[2]
+        s.F_load_hat += -math.expm1(-p["omega_L"] * dt) * (F_meas - s.F_load_hat)
+    s.u_ff, s.z_hat, s.e = u_ff, z_next, -eps
+    s.x_last, s.p_L_last, s.dt_last = x, p_L, dt
+    prefilter.advance(s, x_ref, p["ref_omega"], dt)

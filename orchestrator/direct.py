@@ -11,11 +11,20 @@ computed from the measurements at ``t_k``; ``F_f`` is the plant's friction at ``
 its dead-zone output for the command it applies over ``[t_k, t_k + dt]``. The law's OUTPUTS
 (estimates) are recorded right after its sample at ``t_k``.
 
-Coupling (``delay``): 0 is Gauss-Seidel, ``v_k`` is applied over ``[t_k, t_k + dt]``; 1 is
-Jacobi (libcosim's fixed-step algorithm, ``orchestrator.system`` with ``coupling="jacobi"``):
-every component steps from the outputs at ``t_k``, so the plant applies ``v_{k-1}`` over
-``[t_k, t_k + dt]`` (over the first step the law's output after ``reset``) and ``v_k`` one step
-later.
+Coupling: ``"gauss-seidel"`` (``delay=0``, the project's master: controller, then plant):
+``v_k`` is applied over ``[t_k, t_k + dt]``. ``"jacobi"`` (``delay=1``; libcosim's and ecos'
+fixed-step algorithm, ``orchestrator.system`` with ``coupling="jacobi"``): every component steps
+from the outputs at ``t_k``, so the plant applies ``v_{k-1}`` over ``[t_k, t_k + dt]`` (over the
+first step the law's output after ``reset``) and ``v_k`` one step later. ``"plant-first"``
+(Gauss-Seidel with ``order=["plant", "controller"]``): the plant steps first with the command
+held since the last exchange, then the controller takes its sample ``k`` (clock ``t_k``) from the
+plant's outputs at ``t_{k+1}``; its ``v_k`` is applied over ``[t_{k+1}, t_{k+2}]``. Seen by the
+controller, the loop has no delay, but its clock is one sample behind the plant's.
+
+Sensors (``sensors``, values of :data:`fmu_plant.sensors.PARAMETERS`): the controller's inputs
+are :func:`fmu_plant.sensors.measure` of the plant state, as the plant FMU's ``x_m``,
+``xdot_m``, ``p_L_m``; the recorded ``x``, ``xdot``, ``p_L`` (and ``e``) are the true ones, the
+measurements are recorded as ``x_m``, ``xdot_m``, ``p_L_m``. Default: ideal sensors.
 """
 from __future__ import annotations
 
@@ -24,13 +33,15 @@ from types import SimpleNamespace
 import numpy as np
 
 from fmu_common.variables import defaults
-from fmu_plant import physics
+from fmu_plant import physics, sensors as sensor_model
 
-COLUMNS = ("time", "x", "xdot", "p_L", "z", "F_f", "u", "v", "x_d", "e")
+COLUMNS = ("time", "x", "xdot", "p_L", "z", "F_f", "u", "v", "x_d", "e", "x_m", "xdot_m",
+           "p_L_m")
+COUPLINGS = ("gauss-seidel", "plant-first", "jacobi")
 
 
 def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end=3.0,
-             plant_start=None, x_ref0=None, delay=0):
+             plant_start=None, x_ref0=None, delay=0, coupling=None, sensors=None):
     """Simulate the sampled closed loop of ``law`` on the plant.
 
     Parameters
@@ -49,18 +60,27 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     plant_start : sequence of 4 floats, optional
         Plant state ``(x, xdot, p_L, z)`` at t = 0; default the plant's ``*_start`` parameters.
     x_ref0 : float, optional
-        Set-point the controller's prefilter starts at rest on; default the initial ``x``.
+        Set-point the controller initialises on (its input at initialisation); default the
+        initial ``x``.
     delay : {0, 1}
-        Communication steps between a sample and the plant applying its command: 0
-        Gauss-Seidel, 1 Jacobi (module docstring).
+        Shorthand for ``coupling``: 0 Gauss-Seidel, 1 Jacobi.
+    coupling : {"gauss-seidel", "plant-first", "jacobi"}, optional
+        The master's coupling (module docstring); overrides ``delay``.
+    sensors : mapping, optional
+        Overrides of :data:`fmu_plant.sensors.PARAMETERS` (default: ideal sensors), e.g.
+        ``fmu_plant.sensors.SENSOR_SETS["realistic"]`` with a ``sensor_seed``.
 
     Returns
     -------
     dict of numpy arrays
         :data:`COLUMNS` and the law's OUTPUTS, one row per sample.
     """
-    if delay not in (0, 1):
-        raise ValueError(f"delay = {delay!r} must be 0 (Gauss-Seidel) or 1 (Jacobi)")
+    if coupling is None:
+        if delay not in (0, 1):
+            raise ValueError(f"delay = {delay!r} must be 0 (Gauss-Seidel) or 1 (Jacobi)")
+        coupling = COUPLINGS[2 * delay]
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling = {coupling!r} is not one of {', '.join(COUPLINGS)}")
     p = defaults(law.PARAMETERS)
     p.update(ctrl_params or {})
     errors = law.validate(p)
@@ -68,37 +88,55 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
         raise ValueError("; ".join(errors))
     pp = dict(physics.DEFAULTS)
     pp.update(plant_params or {})
+    ps = defaults(sensor_model.PARAMETERS)
+    ps.update(sensors or {})
+    errors = sensor_model.validate(ps)
+    if errors:
+        raise ValueError("; ".join(errors))
     if plant_start is None:
         plant_start = (pp["x_start"], pp["xdot_start"], pp["p_L_start"], pp["z_start"])
     state = tuple(float(v) for v in plant_start)
-    x_ref0 = state[0] if x_ref0 is None else x_ref0
     n = int(round(t_end / dt)) + 1
     names = [spec.name for spec in law.OUTPUTS]
     out = {name: np.empty(n) for name in COLUMNS + tuple(names)}
     cols = [out[name] for name in COLUMNS]
     est = [out[name] for name in names]
 
+    m = SimpleNamespace(**{spec.name: spec.start for spec in sensor_model.STATES
+                           + sensor_model.OUTPUTS})
+    sensor_model.reset(m, ps, state[0], state[1], state[2])
     s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS})
-    law.reset(s, p, x_ref0, state[0], state[1], state[2])
-    advance, update, m_r, m_l, b_r, b_l = (physics.advance, law.update, pp["m_r"], pp["m_l"],
-                                           pp["b_r"], pp["b_l"])
+    law.reset(s, p, state[0] if x_ref0 is None else x_ref0, m.x_m, m.xdot_m, m.p_L_m)
+    advance, update, measure = physics.advance, law.update, sensor_model.measure
+    m_r, m_l, b_r, b_l = pp["m_r"], pp["m_l"], pp["b_r"], pp["b_l"]
     friction = physics.friction_force
-    v_held = s.v                         # Jacobi: the law's output before its first sample
+    jacobi, plant_first = coupling == "jacobi", coupling == "plant-first"
+    v_held = s.v                         # the law's output before its first sample
     for k in range(n):
         t = k * dt
         x, xdot, p_L, z = state
         x_d = s.x_d
-        update(s, p, x_ref_fn(t), x, xdot, p_L, dt)
-        if delay:
-            v, v_held = v_held, s.v      # apply the previous output, hold this one
+        sample = (m.x_m, m.xdot_m, m.p_L_m)
+        if plant_first:                  # the plant steps first; the law sees t_k+1
+            v = v_held
+            if k < n - 1:
+                state = advance(state, (v, F_load_fn(t)), dt, pp)
+                measure(m, ps, state[0], state[1], state[2], dt)
+            update(s, p, x_ref_fn(t), m.x_m, m.xdot_m, m.p_L_m, dt)
+            v_held = s.v
         else:
-            v = s.v
+            update(s, p, x_ref_fn(t), m.x_m, m.xdot_m, m.p_L_m, dt)
+            if jacobi:
+                v, v_held = v_held, s.v  # apply the previous output, hold this one
+            else:
+                v = s.v
         u = m_r * (v - b_r) if v >= b_r else m_l * (v - b_l) if v <= b_l else 0.0
-        row = (t, x, xdot, p_L, z, friction(xdot, z, pp), u, s.v, x_d, x - x_d)
+        row = (t, x, xdot, p_L, z, friction(xdot, z, pp), u, s.v, x_d, x - x_d) + sample
         for col, value in zip(cols, row):
             col[k] = value
         for col, name in zip(est, names):
             col[k] = getattr(s, name)
-        if k < n - 1:
+        if k < n - 1 and not plant_first:
             state = advance(state, (v, F_load_fn(t)), dt, pp)
+            measure(m, ps, state[0], state[1], state[2], dt)
     return out

@@ -1,0 +1,175 @@
+r"""Measurement model of the AGC loop: position encoder, velocity from it, pressure transducer.
+
+Plain functions of floats, free of FMI. The plant FMU publishes ``x_m``, ``xdot_m``, ``p_L_m``
+through :func:`measure`; :mod:`orchestrator.direct` calls the same functions, so both loops see
+the same samples bit for bit. Every sample ``k`` (0 at initialisation, then one per
+communication step)::
+
+    x_m(k)    = Q(x(k) + n_x(k), x_quantum)           encoder: noise, then quantisation
+    xdot_m(k) = (x_m(k) - x_m(k-1)) / dt               the encoder's difference quotient
+                (the true xdot when the encoder is ideal: x_quantum = x_noise = 0)
+    p_L_m(k)  = Q(p_L(k) + n_p(k), p_L_quantum)        transducer: noise, then ADC step
+    Q(y, q)   = q * floor(y/q + 1/2)                   (Q(y, 0) = y)
+
+and the outputs are the raw sample ``sensor_delay`` samples earlier (0, 1 or 2; before the
+first samples: the initial one). ``n_x``, ``n_p`` are independent standard normals times
+``x_noise``, ``p_L_noise``, drawn from a counter-based generator: :func:`normal_pair` of
+``(sensor_seed, k)``, a SplitMix64 hash of the two (Steele, Lea, Flood, "Fast splittable
+pseudorandom number generators", OOPSLA 2014) and a Box-Muller transform. Its whole state is the
+sample counter ``sensor_count`` and the delay line (:data:`STATES`), plain FMI variables, so
+``getFMUstate``/``setFMUstate`` and serialisation restore the sequence bit for bit, and two
+instances with the same seed give the same noise.
+
+Ideal sensors are the defaults (every parameter 0): then ``x_m == x``, ``xdot_m == xdot`` and
+``p_L_m == p_L`` exactly (no arithmetic is applied to them).
+
+Realistic values (:data:`SENSOR_SETS` ``["realistic"]``; each at the coarse end of what a mill's
+AGC has):
+
+* Position: absolute linear encoders built into AGC cylinders resolve 0.1 um or finer
+  (e.g. Heidenhain LC 100 / LC 400 series, 0.1 um down to 1 nm measuring step; Temposonics
+  magnetostrictive R-series, 0.1 um... 1 um resolution). ``x_quantum = 0.1 um`` and an
+  interpolation / electrical noise of ``x_noise = 0.05 um`` (half a quantum, so the reading
+  dithers between neighbouring counts at rest, the worse case for a difference quotient).
+* Velocity: a drive has no velocity sensor on the ram; ``xdot_m`` is the encoder difference:
+  one count per 1 ms sample is 0.1 mm/s of velocity noise.
+* Pressure: industrial transducers of a 40 MPa (400 bar) range have 0.05-0.1 % of full scale
+  accuracy (e.g. Hydac HDA 4000, Parker SCP, WIKA S-20: <= 0.1 %, 0.05 % best-fit straight line);
+  ``p_L_noise = 40 kPa`` (0.1 % of 40 MPa, per sample, white: worse than their real noise,
+  which is below their accuracy), ``p_L_quantum = 0``. ``p_L`` is the difference of the two
+  chamber transducers; taking both at 0.1 % and uncorrelated would add a factor sqrt(2), which
+  the 0.1 % figure covers for the 0.05 % sensors.
+* Extra delay: ``sensor_delay = 0`` (a fieldbus sample of delay is available as 1).
+"""
+from __future__ import annotations
+
+import math
+
+from fmu_common.variables import Var
+
+PARAMETERS = (
+    Var("x_quantum", "m", 0.0, "Position encoder resolution (0: ideal, no quantisation)",
+        "nonnegative"),
+    Var("x_noise", "m", 0.0, "Standard deviation of the encoder noise before quantisation",
+        "nonnegative"),
+    Var("p_L_noise", "Pa", 0.0, "Standard deviation of the load-pressure measurement noise",
+        "nonnegative"),
+    Var("p_L_quantum", "Pa", 0.0, "Pressure ADC step (0: none)", "nonnegative"),
+    Var("sensor_delay", "1", 0.0, "Extra samples of measurement delay: 0, 1 or 2",
+        "nonnegative"),
+    Var("sensor_seed", "1", 1.0, "Seed of the measurement noise (an integer >= 0)",
+        "nonnegative", 2.0 ** 53),
+)
+
+STATES = (
+    Var("sensor_count", "1", 0.0, "Samples drawn so far (the noise generator's counter)"),
+    Var("x_enc_last", "m", 0.0, "Encoder reading of the previous sample"),
+    Var("x_m_d1", "m", 0.0, "Raw position sample one sample back (delay line)"),
+    Var("x_m_d2", "m", 0.0, "Raw position sample two samples back (delay line)"),
+    Var("xdot_m_d1", "m/s", 0.0, "Raw velocity sample one sample back (delay line)"),
+    Var("xdot_m_d2", "m/s", 0.0, "Raw velocity sample two samples back (delay line)"),
+    Var("p_L_m_d1", "Pa", 0.0, "Raw pressure sample one sample back (delay line)"),
+    Var("p_L_m_d2", "Pa", 0.0, "Raw pressure sample two samples back (delay line)"),
+)
+
+OUTPUTS = (
+    Var("x_m", "m", 0.0, "Measured piston displacement (encoder; = x with ideal sensors)"),
+    Var("xdot_m", "m/s", 0.0, "Measured piston velocity: difference quotient of the encoder "
+                              "(= xdot with an ideal encoder)"),
+    Var("p_L_m", "Pa", 0.0, "Measured load pressure (= p_L with ideal sensors)"),
+)
+
+IDEAL = {spec.name: spec.start for spec in PARAMETERS}
+#: Sensor sets by name (see the module docstring for the sources of "realistic").
+SENSOR_SETS = {
+    "ideal": dict(IDEAL),
+    "realistic": dict(IDEAL, x_quantum=1e-7, x_noise=5e-8, p_L_noise=4e4),
+}
+
+_MASK = (1 << 64) - 1
+
+
+def _splitmix64(value: int) -> int:
+    z = (value + 0x9E3779B97F4A7C15) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+def normal_pair(seed: float, count: float):
+    """Two independent standard normals for sample ``count`` of the stream ``seed``."""
+    h1 = _splitmix64((int(seed) << 32) ^ (2 * int(count)))
+    h2 = _splitmix64(h1 ^ (2 * int(count) + 1))
+    u1 = ((h1 >> 11) + 1.0) * 2.0 ** -53          # (0, 1]: log is finite
+    u2 = (h2 >> 11) * 2.0 ** -53
+    r = math.sqrt(-2.0 * math.log(u1))
+    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+
+
+def validate(p) -> list[str]:
+    """``sensor_delay`` in {0, 1, 2} and an integer ``sensor_seed``."""
+    errors = []
+    if p["sensor_delay"] not in (0.0, 1.0, 2.0):
+        errors.append(f"sensor_delay = {p['sensor_delay']!r} must be 0, 1 or 2 samples")
+    if p["sensor_seed"] != int(p["sensor_seed"]):
+        errors.append(f"sensor_seed = {p['sensor_seed']!r} must be an integer")
+    return errors
+
+
+def is_ideal(p) -> bool:
+    return not (p["x_quantum"] or p["x_noise"] or p["p_L_noise"] or p["p_L_quantum"])
+
+
+def _quantise(y, q):
+    return q * math.floor(y / q + 0.5) if q > 0.0 else y
+
+
+def _raw(s, p, x, p_L):
+    """Encoder and transducer readings of one sample (draws the sample's noise)."""
+    if p["x_noise"] or p["p_L_noise"]:
+        n_x, n_p = normal_pair(p["sensor_seed"], s.sensor_count)
+        x, p_L = x + p["x_noise"] * n_x, p_L + p["p_L_noise"] * n_p
+    s.sensor_count += 1.0
+    return _quantise(x, p["x_quantum"]), _quantise(p_L, p["p_L_quantum"])
+
+
+def _publish(s, p, raw):
+    """Push ``raw = (x, xdot, p_L)`` into the delay line; outputs the delayed sample."""
+    delay = p["sensor_delay"]
+    if delay == 0.0:
+        s.x_m, s.xdot_m, s.p_L_m = raw
+        return
+    out = (s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1) if delay == 1.0 else \
+        (s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2)
+    s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2 = s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1
+    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = raw
+    s.x_m, s.xdot_m, s.p_L_m = out
+
+
+def reset(s, p, x, xdot, p_L) -> None:
+    """Sample 0 (at initialisation): the delay line filled with it, velocity the true one."""
+    s.sensor_count = 0.0
+    if is_ideal(p):
+        raw = (x, xdot, p_L)
+    else:
+        x_enc, p_meas = _raw(s, p, x, p_L)
+        s.x_enc_last = x_enc
+        raw = (x_enc, xdot, p_meas)     # no previous reading: the velocity the plant starts at
+    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = raw
+    s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2 = raw
+    s.x_m, s.xdot_m, s.p_L_m = raw
+
+
+def measure(s, p, x, xdot, p_L, dt) -> None:
+    """The next sample, ``dt`` after the previous one: sets ``s.x_m``, ``s.xdot_m``, ``s.p_L_m``.
+
+    ``s`` holds :data:`STATES` and :data:`OUTPUTS`; ``p`` the values of :data:`PARAMETERS`.
+    """
+    if is_ideal(p):
+        _publish(s, p, (x, xdot, p_L))
+        return
+    x_enc, p_meas = _raw(s, p, x, p_L)
+    if p["x_quantum"] or p["x_noise"]:
+        xdot = (x_enc - s.x_enc_last) / dt
+    s.x_enc_last = x_enc
+    _publish(s, p, (x_enc, xdot, p_meas))
