@@ -185,6 +185,15 @@ OUTPUTS = (
     Var("u_ff", "V", 0.0, "Feedforward dead-zone output along the reference"),
 )
 
+#: What each input must be (the modelDescription's descriptions).
+INPUT_NOTES = {
+    "x": "Measured piston displacement (encoder, e.g. plant.x_m): the feedback",
+    "xdot": "Measured piston velocity: not used by the default (state_feedback = 0; may be "
+            "unconnected or an encoder difference); the full-state law needs the true velocity",
+    "p_L": "Measured load pressure (transducer, e.g. plant.p_L_m): dead-band learning and load "
+           "estimate only (state_feedback = 0); the full-state law feeds it back",
+}
+
 _PAPER = dict(k1=12.0, k2=25.0, k3=41.0, mu0=0.01, lambda1=13.0, delta0=0.05, delta1=0.03,
               delta2=0.08, gamma1=0.02, gamma2=0.04, gamma3=0.02, gamma4=0.05, Gamma=0.0,
               e0=1e-3, kappa=1.0, omega_L=0.0, Gamma_u=0.0, state_feedback=1.0)

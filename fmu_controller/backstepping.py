@@ -74,6 +74,13 @@ PARAMETERS = common.SHARED_PARAMETERS + common.NOMINAL_HYDRAULICS + GAINS
 STATES = common.PREFILTER_STATES
 OUTPUTS = ()
 
+#: What each input must be (the modelDescription's descriptions).
+INPUT_NOTES = {
+    "x": "Measured piston displacement (e.g. plant.x_m)",
+    "xdot": "Measured piston velocity (full-state feedback: noise enters the command directly)",
+    "p_L": "Measured load pressure (full-state feedback: noise enters the command directly)",
+}
+
 GAIN_SETS = {
     "default": {spec.name: spec.start for spec in GAINS},
     "paper": {"k1": 12.0, "k2": 25.0, "k3": 41.0},
@@ -86,8 +93,8 @@ def validate(p) -> list[str]:
 
 
 def reset(s, p, x_ref, x, xdot, p_L) -> None:
-    """Command 0, prefilter at rest on ``x_ref``."""
-    prefilter.store(s, prefilter.at_rest(x_ref))
+    """Command 0, prefilter at rest on the measured ``x`` (bumpless start)."""
+    prefilter.store(s, prefilter.at_rest(x))   # bumpless: from the measured position
     s.v = 0.0
     s.e = x - s.x_d
 

@@ -13,6 +13,15 @@ INPUTS = (
     Var("xdot", "m/s", 0.0, "Measured piston velocity"),
     Var("p_L", "Pa", 0.0, "Measured load pressure"),
 )
+
+
+def inputs(notes=None):
+    """:data:`INPUTS` with the descriptions in ``notes`` ({name: text}) for what a law needs."""
+    notes = notes or {}
+    return tuple(spec._replace(description=notes.get(spec.name, spec.description))
+                 for spec in INPUTS)
+
+
 #: Inputs larger than these are refused (an AGC stroke is centimetres, pressures < 1 GPa).
 INPUT_LIMITS = {"x_ref": 10.0, "x": 10.0, "xdot": 100.0, "p_L": 1e10}
 

@@ -39,6 +39,7 @@ class ControllerSlave(GuardedSlave):
         # __init_subclass__: GuardedSlave's one must see the script's class statement as its
         # caller (pythonfmu workaround, fmu_common.pythonfmu_workarounds).
         self.PARAMETERS = tuple(law.PARAMETERS)
+        self.INPUTS = common.inputs(getattr(law, "INPUT_NOTES", None))
         self.OUTPUTS = common.OUTPUTS + tuple(law.OUTPUTS)
         self.LOCALS = tuple(law.STATES)
         super().__init__(**kwargs)

@@ -67,6 +67,13 @@ STATES = common.PREFILTER_STATES + (
 )
 OUTPUTS = ()
 
+#: What each input must be (the modelDescription's descriptions).
+INPUT_NOTES = {
+    "x": "Measured piston displacement (encoder, e.g. plant.x_m): the feedback",
+    "xdot": "Measured piston velocity: used only with Kd > 0 (may be unconnected at Kd = 0)",
+    "p_L": "Measured load pressure: not used (may be unconnected)",
+}
+
 _DEFAULT = {spec.name: spec.start for spec in GAINS}
 #: The paper gives no PID gains: "paper" is the default tuning.
 GAIN_SETS = {"default": dict(_DEFAULT), "paper": dict(_DEFAULT)}
@@ -78,8 +85,9 @@ def validate(p) -> list[str]:
 
 
 def reset(s, p, x_ref, x, xdot, p_L) -> None:
-    """Command 0, integral 0, prefilter at rest on ``x_ref``."""
-    prefilter.store(s, prefilter.at_rest(x_ref))
+    """Command 0, integral 0, prefilter at rest on the measured ``x`` (a set-point given as a
+    start value is approached along the prefilter)."""
+    prefilter.store(s, prefilter.at_rest(x))   # bumpless: from the measured position
     s.v_i = 0.0
     s.v = 0.0
     s.e = x - s.x_d

@@ -1,11 +1,15 @@
 """AgcPlant.fmu: the pump-controlled AGC cylinder as an FMI 2.0 Co-Simulation slave.
 
 Registration only: the equations are in :mod:`fmu_plant.physics`, the FMI state machine and
-checks in :mod:`fmu_common.slave`. Ports, units and parameters follow ``INTERFACE.md``.
+checks in :mod:`fmu_common.slave`, the measurement model in :mod:`fmu_plant.sensors` (its
+parameters default to ideal sensors: then ``x_m``, ``xdot_m``, ``p_L_m`` equal ``x``, ``xdot``,
+``p_L``). Ports, units and parameters follow ``INTERFACE.md``. Sensors are measured outputs of
+the plant, not an FMU of their own: an FMU between plant and controller would add one more sample
+of delay in every Jacobi master, and one more FMU pair of overhead.
 """
 from fmu_common.slave import GuardedSlave as Fmi2Slave  # the binary looks for "(Fmi2Slave):"
 from fmu_common.variables import Var
-from fmu_plant import physics
+from fmu_plant import physics, sensors
 
 
 class AgcPlant(Fmi2Slave):
@@ -14,7 +18,8 @@ class AgcPlant(Fmi2Slave):
     description = ("Pump-controlled hydraulic AGC cylinder of an electrode rolling mill: dead "
                    "zone, servo pump, compressible oil column with leakage, LuGre friction "
                    "(Qiu et al., Actuators 2025, 14, 618)")
-    PARAMETERS = physics.PARAMETERS
+    PARAMETERS = physics.PARAMETERS + sensors.PARAMETERS
+    LOCALS = sensors.STATES
     INPUTS = (
         Var("v", "V", 0.0, "Drive command voltage, the dead-zone input v(t)"),
         Var("F_load", "N", 0.0, "External load force on the piston, opposing extension "
@@ -32,14 +37,16 @@ class AgcPlant(Fmi2Slave):
         Var("z", "m", 0.0, "LuGre mean bristle deflection"),
         Var("u", "V", 0.0, "Dead-zone output u(t) = DZ(v)"),
         Var("q_L", "m3/s", 0.0, "Pump load flow D_p*K_m*u"),
-    )
+    ) + sensors.OUTPUTS
 
     def validate(self):
-        return physics.validate_parameters(self.parameter_values())
+        values = self.parameter_values()
+        return physics.validate_parameters(values) or sensors.validate(values)
 
     def initialize(self):
         self.params = self.parameter_values()
         self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
+        sensors.reset(self, self.params, self.x, self.xdot, self.p_L)
 
     def after_restore(self):
         self.params = self.parameter_values()
@@ -48,6 +55,7 @@ class AgcPlant(Fmi2Slave):
         state = (self.x, self.xdot, self.p_L, self.z)
         self._publish(physics.advance(state, (self.v, self.F_load, self.k_load, self.x_load),
                                       step_size, self.params))
+        sensors.measure(self, self.params, self.x, self.xdot, self.p_L, step_size)
 
     def _publish(self, state):
         outputs = physics.outputs(0.0, state, (self.v, self.F_load), self.params)

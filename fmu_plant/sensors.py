@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 
-from fmu_common.variables import Var
+from fmu_common.variables import Var, check_parameters
 
 PARAMETERS = (
     Var("x_quantum", "m", 0.0, "Position encoder resolution (0: ideal, no quantisation)",
@@ -107,8 +107,10 @@ def normal_pair(seed: float, count: float):
 
 
 def validate(p) -> list[str]:
-    """``sensor_delay`` in {0, 1, 2} and an integer ``sensor_seed``."""
-    errors = []
+    """Each domain of :data:`PARAMETERS`, ``sensor_delay`` in {0, 1, 2}, an integer seed."""
+    errors = check_parameters(PARAMETERS, p)
+    if errors:
+        return errors
     if p["sensor_delay"] not in (0.0, 1.0, 2.0):
         errors.append(f"sensor_delay = {p['sensor_delay']!r} must be 0, 1 or 2 samples")
     if p["sensor_seed"] != int(p["sensor_seed"]):

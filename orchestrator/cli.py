@@ -126,22 +126,32 @@ def ensure_fmus(fmu_dir, controllers) -> Path:
     return folder
 
 
-def loop_system(fmu_dir: Path, controller: str, sets: dict, gains: str | None,
-                coupling: str = "gauss-seidel"):
-    """The plant + ``controller`` system; ``--set`` values win over the gain set.
+def sensor_set(name: str | None) -> dict:
+    """The plant start values of the sensor set ``name`` (fmu_plant.sensors.SENSOR_SETS)."""
+    from fmu_plant.sensors import SENSOR_SETS
 
-    In a Jacobi master the command reaches the plant one step later; the adaptive controller
-    compensates that delay when told so (``sample_delay`` = 1, fmu_controller.adaptive), and a
-    mismatch is unstable, so ``coupling="jacobi"`` sets it unless ``--set`` gave a value.
+    if not name:
+        return {}
+    if name not in SENSOR_SETS:
+        raise CosimError(f"--sensors {name!r}: no such sensor set{close_matches(name, SENSOR_SETS)}"
+                         f"; known: {', '.join(SENSOR_SETS)}")
+    return dict(SENSOR_SETS[name])
+
+
+def loop_system(fmu_dir: Path, controller: str, sets: dict, gains: str | None,
+                coupling: str = "gauss-seidel", sensors: str | None = None):
+    """The plant + ``controller`` system; ``--set`` values win over the gain and sensor sets.
+
+    Nothing depends on ``coupling`` (kept for the callers): the controllers' defaults serve
+    Gauss-Seidel and Jacobi masters alike (fmu_controller.adaptive, ``sample_delay``).
     """
     from orchestrator.system import agc_system
 
     controller_start = {**gain_set(controller, gains), **sets.get("controller", {})}
-    if coupling == "jacobi" and controller == "adaptive":
-        controller_start.setdefault("sample_delay", 1.0)
+    plant_start = {**sensor_set(sensors), **sets.get("plant", {})}
     return agc_system(fmu_dir / f"{builder.PLANT}.fmu",
                       fmu_dir / f"{builder.CONTROLLERS[controller]}.fmu",
-                      plant_start=sets.get("plant", {}), controller_start=controller_start)
+                      plant_start=plant_start, controller_start=controller_start)
 
 
 def simulate(args, controller: str, fmu_dir: Path):
@@ -149,7 +159,8 @@ def simulate(args, controller: str, fmu_dir: Path):
     from orchestrator import metrics, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
-    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling)
+    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling,
+                         getattr(args, "sensors", None) or scenario.sensors)
     result = scenario.run(system, step_size=args.step, stop_time=args.stop_time,
                           coupling=args.coupling, meta={"controller": controller})
     loads = scenario.event_times("plant.F_load")
@@ -162,6 +173,7 @@ def check_experiment(args, controllers) -> None:
 
     scenarios.load(args.scenario)
     parse_set(args.set)
+    sensor_set(getattr(args, "sensors", None))
     for controller in controllers:
         gain_set(controller, args.gains)
 
@@ -176,6 +188,14 @@ def _experiment_arguments(parser):
                         help="start value of one instance, e.g. plant.F_c=3250 (repeatable)")
     parser.add_argument("--gains", default=None, help="gain set of the law module, e.g. paper")
     parser.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    _sensors_argument(parser)
+
+
+def _sensors_argument(parser):
+    parser.add_argument("--sensors", default=None, metavar="SET",
+                        help="measurement model of the plant: ideal or realistic (encoder 0.1 um, "
+                             "40 kPa pressure noise; fmu_plant.sensors); default: the scenario's, "
+                             "else ideal")
 
 
 # ---- subcommands ----------------------------------------------------------------------------
@@ -265,7 +285,8 @@ def _export_ssp(args):
     sets = parse_set(args.set)
     gain_set(args.controller, args.gains)
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
-    system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling)
+    system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling,
+                         args.sensors or (s.sensors if s is not None else None))
     stop_time, step, inputs = 3.0, 1e-3, {}
     if s is not None:
         for instance, values in s.start_values.items():
@@ -289,8 +310,9 @@ def _(parser):
     parser.add_argument("--gains", default=None)
     parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default="jacobi",
                         help="how the tool that loads the SSP exchanges values: jacobi (libcosim "
-                             "and most SSP tools; sets the adaptive controller's sample_delay=1) "
-                             "or gauss-seidel")
+                             "and most SSP tools) or gauss-seidel; the controllers' defaults "
+                             "serve both")
+    _sensors_argument(parser)
 
 
 # ---- entry point ----------------------------------------------------------------------------

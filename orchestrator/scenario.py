@@ -6,7 +6,8 @@ A scenario file holds::
      "stop_time": 3.0, "step_size": 0.001,
      "start_values": {"plant": {"x_start": 0.0005}},          # per instance, before init
      "inputs": {"controller.x_ref": 0.0005},                  # input values before init
-     "events": [{"time": 0.0, "variable": "controller.x_ref", "value": 0.0}]}
+     "events": [{"time": 0.0, "variable": "controller.x_ref", "value": 0.0}],
+     "sensors": "realistic"}                                  # optional, default ideal
 
 Input values apply before initialisation (the controller's prefilter starts at rest on them);
 an event at ``t`` applies before the doStep that starts at ``t``, so a step at ``t = 0`` is
@@ -23,7 +24,7 @@ from orchestrator.fmi import CosimError, check_finite, close_matches
 from orchestrator.system import System, require_component, split_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events"}
+KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors"}
 
 
 @dataclass
@@ -44,6 +45,7 @@ class Scenario:
     start_values: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
+    sensors: str | None = None     # a set of fmu_plant.sensors.SENSOR_SETS; None: ideal
 
     @classmethod
     def from_dict(cls, name: str, data: dict) -> "Scenario":
@@ -64,11 +66,18 @@ class Scenario:
                                          data.get("start_values", {}).items()},
                            inputs={str(k): check_finite(f"scenario {name}: {k}", v)
                                    for k, v in data.get("inputs", {}).items()},
-                           events=sorted(events, key=lambda e: e.time))
+                           events=sorted(events, key=lambda e: e.time),
+                           sensors=data.get("sensors"))
         except (KeyError, TypeError, AttributeError) as error:
             raise CosimError(f"scenario {name}: malformed ({error!r})") from error
         for qualified in list(scenario.inputs) + [e.variable for e in scenario.events]:
             split_name(qualified)
+        if scenario.sensors is not None:
+            from fmu_plant.sensors import SENSOR_SETS
+
+            if scenario.sensors not in SENSOR_SETS:
+                raise CosimError(f"scenario {name}: sensors {scenario.sensors!r} is not one of "
+                                 f"{', '.join(SENSOR_SETS)}")
         return scenario
 
     def value_at(self, variable: str, t):

@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator import build, sampling, sweep_report
-from orchestrator.cli import command, ensure_fmus, parse_set
+from orchestrator import scenario as scenarios
+from orchestrator.cli import _sensors_argument, command, ensure_fmus, parse_set, sensor_set
 from orchestrator.sweep_report import Progress, Table
 from orchestrator.fmi import CosimError, close_matches
 
@@ -350,9 +351,12 @@ def campaign(scenario: str, controller: str, samples: int, *, seed: int | None =
 def _sweep(args):
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     out = args.output_dir or Path("results") / f"sweep-{args.scenario}-{args.controller}"
+    fixed = parse_set(args.set)
+    sensors = args.sensors or scenarios.load(args.scenario).sensors
+    fixed["plant"] = {**sensor_set(sensors), **fixed.get("plant", {})}   # --set wins
     try:
         summary = campaign(args.scenario, args.controller, args.samples, seed=args.seed,
-                           vary=args.vary, method=args.sampling, fixed=parse_set(args.set),
+                           vary=args.vary, method=args.sampling, fixed=fixed,
                            gains=args.gains, fmu_dir=fmu_dir, output_dir=out,
                            scheduler=args.scheduler, workers=args.workers, step=args.step,
                            stop_time=args.stop_time, coupling=args.coupling,
@@ -386,6 +390,7 @@ def _(parser):
     parser.add_argument("--step", type=float, default=None, help="communication step, s")
     parser.add_argument("--stop-time", type=float, default=None, help="stop time, s")
     parser.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    _sensors_argument(parser)
     parser.add_argument("--output-dir", type=Path, default=None,
                         help="folder of the results (default results/sweep-SCENARIO-CONTROLLER/)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures (seconds)")

@@ -49,9 +49,10 @@ from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches
 from orchestrator.results import Result
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-#: the project's closed loop: plant output -> controller input and back
-AGC_WIRING = (("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
-              ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v"))
+#: the project's closed loop: the plant's measured outputs (fmu_plant.sensors; ideal by
+#: default) -> controller inputs, and the command back
+AGC_WIRING = (("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
+              ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v"))
 
 
 @dataclass

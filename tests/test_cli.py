@@ -166,8 +166,8 @@ def test_bad_arguments_fail_before_anything_is_built(capsys, tmp_path, monkeypat
     assert not (tmp_path / "dist").exists()
 
 
-def test_jacobi_coupling_tells_the_adaptive_controller_its_delay(capsys, fmu_dir, tmp_path):
-    """Without sample_delay = 1 the adaptive loop is unstable in a Jacobi master."""
+def test_adaptive_defaults_hold_in_a_jacobi_master(capsys, fmu_dir, tmp_path):
+    """Nothing is set for the coupling: the adaptive controller's defaults serve a Jacobi run."""
     require_fmu(fmu_dir, "AdaptiveBacksteppingController")
     out = tmp_path / "jacobi.csv"
     code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "adaptive",
@@ -175,21 +175,28 @@ def test_jacobi_coupling_tells_the_adaptive_controller_its_delay(capsys, fmu_dir
     assert code == 0, err
     result = read_csv(out)
     assert abs(result["plant.x"][-1] - 0.5e-3) < 1e-6
-    assert np.max(np.abs(result["plant.x"] - result["controller.x_d"])) < 20e-6
+    assert np.max(np.abs(result["plant.x"] - result["controller.x_d"])) < 2e-6
 
 
-def test_export_ssp_is_for_a_jacobi_master_by_default(capsys, fmu_dir, tmp_path):
-    import re
-
-    for coupling, expected in (("jacobi", 1.0), ("gauss-seidel", 0.0)):
-        path = tmp_path / f"{coupling}.ssp"
+def test_export_ssp_is_the_same_for_either_coupling_and_takes_a_sensor_set(capsys, fmu_dir,
+                                                                           tmp_path):
+    """The controllers' defaults serve every master: nothing in the archive depends on the
+    coupling; --sensors realistic writes the sensor set into the plant's parameter set."""
+    parameter_sets = {}
+    for coupling, sensors in (("jacobi", "ideal"), ("gauss-seidel", "ideal"),
+                              ("jacobi", "realistic")):
+        path = tmp_path / f"{coupling}-{sensors}.ssp"
         code, _, err = agc(capsys, "export-ssp", "--controller", "adaptive", "--fmus", fmu_dir,
-                           "--output", path, "--coupling", coupling)
+                           "--output", path, "--coupling", coupling, "--sensors", sensors)
         assert code == 0, err
         with zipfile.ZipFile(path) as z:
-            ssv = z.read("resources/controller.ssv").decode()
-        value = re.search(r'name="sample_delay">\s*<ssv:Real value="([^"]+)"', ssv)
-        assert float(value.group(1) if value else 0.0) == expected
+            parameter_sets[coupling, sensors] = (z.read("resources/controller.ssv").decode(),
+                                                 z.read("resources/plant.ssv").decode())
+    assert parameter_sets["jacobi", "ideal"] == parameter_sets["gauss-seidel", "ideal"]
+    assert 'name="x_quantum"' in parameter_sets["jacobi", "realistic"][1]
+    code, _, err = agc(capsys, "export-ssp", "--controller", "adaptive", "--fmus", fmu_dir,
+                       "--output", tmp_path / "x.ssp", "--sensors", "perfect")
+    assert code == 2 and "no such sensor set" in err
 
 
 def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu_dir, tmp_path,

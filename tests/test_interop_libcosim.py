@@ -1,6 +1,6 @@
 """The FMUs in a third-party master: libcosim (Open Simulation Platform, via libcosimpy).
 
-The loop is wired per INTERFACE.md (plant.x, xdot, p_L -> controller; controller.v -> plant.v)
+The loop is wired per INTERFACE.md (plant.x_m, xdot_m, p_L_m -> controller; controller.v -> plant.v)
 and stepped by libcosim's fixed-step algorithm at 1 ms, which is a Jacobi scheme: every slave
 steps from the values of the previous exchange. The same loop through the project's fmpy master
 with ``coupling="jacobi"`` must give the same trajectory, and a loop read from the project's own
@@ -23,7 +23,7 @@ CONTROLLERS = ("PidController", "BacksteppingController", "AdaptiveBacksteppingC
 X_REF = 0.5e-3
 STOP, STEP = 3.0, 1e-3
 NS = 1_000_000_000
-WIRING = (("x", "x"), ("xdot", "xdot"), ("p_L", "p_L"))
+WIRING = (("x_m", "x"), ("xdot_m", "xdot"), ("p_L_m", "p_L"))
 PLANT_STATE = ("x", "xdot", "p_L", "z")
 #: Why a controller does not reach the set-point within 1 um in a Jacobi master (measured).
 NOT_SETTLED = {

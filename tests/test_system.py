@@ -162,8 +162,8 @@ def test_bad_order_and_coupling(loop):
 
 
 def test_wiring_is_the_contract():
-    assert set(AGC_WIRING) == {("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
-                               ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v")}
+    assert set(AGC_WIRING) == {("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
+                               ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v")}
 
 
 def test_progress_bar_draws_only_after_a_second(capsys):
@@ -181,9 +181,9 @@ def test_record_a_subset(loop):
     full = run(loop)
     part = run(loop, record=["controller.x_d"])
     # the requested output and every connected one, nothing else
-    assert part.names == ["time", "controller.v", "controller.x_d", "plant.x", "plant.xdot",
-                          "plant.p_L"]
-    np.testing.assert_array_equal(part["plant.x"], full["plant.x"])
+    assert part.names == ["time", "controller.v", "controller.x_d", "plant.x_m", "plant.xdot_m",
+                          "plant.p_L_m"]
+    np.testing.assert_array_equal(part["plant.x_m"], full["plant.x"])   # ideal sensors
     with pytest.raises(CosimError, match="did you mean x_d"):
         run(loop, record=["controller.xd"])
 
