@@ -49,14 +49,26 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    against 0.009 um for the exact ``d`` (0.04 um for the wrong one).
 3. *Position feedback, noise-limited.* ``u_fb = Kp (x_d - x) + Ki int (x_d - x) dt`` (the
    PID baseline's gains, conditional integration): the measured position is the only feedback.
-   Margins (discretised linear loop, sliding plant, zero-order hold, 1 ms, from
-   ``tests/test_adaptive.py``): the loop is stable up to ``Kp`` x2.7 (GS) and x2.1 (one more
-   sample, Jacobi), x1.9 / x1.5 with ``beta_e`` x0.8; the drive noise is ``Kp`` times the encoder
-   noise (0.1 um counts with 0.05 um noise: about 5 mV, the 10 mV budget at x2), so ``Kp`` stays
-   at 8e4 V/m: gain margin 2.1 over 0-1 sample of delay, and ``Kv = Kp D_p K_m/A_c = 67 1/s``.
+   Margins (the loop linearised at rest, dead band removed, ``tests/test_adaptive.py``; the
+   plant sliding with viscous friction only is the least damped case, presliding on the
+   bristles is far more damped)::
+
+       gains x (Kp, Ki) at the stability limit    1 ms: GS    1 ms: Jacobi   0.5 ms: GS  Jacobi
+       sliding, beta_e nominal                       2.8         > 8            1.5       6.7
+       sliding, beta_e x0.8                          2.0         > 8            1.2       4.0
+       presliding, beta_e x0.8                       5.9         > 8            3.9       > 8
+
+   One sample more of delay (Jacobi, plant first) does not cost margin here: at the 339 Hz
+   mode it turns the loop's phase away from the destabilising side, and the low-frequency
+   limit of an integrator behind two samples (``Kv dt < 0.62``) is at x9. What limits ``Kp`` is
+   noise: the drive noise is ``Kp`` times the encoder's (0.1 um counts with 0.05 um noise:
+   5.5 mV at 8e4 V/m against the 10 mV budget, reached at x1.8). So ``Kp``, ``Ki`` are the PID
+   baseline's (8e4 V/m, 2.4e6 V/(m s); ``Kv = Kp D_p K_m/A_c = 67 1/s``): a gain margin of 2 or
+   more at 1 ms over 0-1 sample of delay and beta_e x0.8-1.2 (1.2 at 0.5 ms in the worst case).
    The integral absorbs what the model lacks: the load (its leakage flow), friction and dead-band
-   errors. Pressure feedback is left out: a 40 kPa transducer noise at any useful damping gain
-   is more than 0.1 V of drive noise; leakage and ``sigma1`` damp the 339 Hz mode in 30 ms.
+   errors. Pressure feedback for active damping is left out: with a transducer of this class it
+   costs about 0.25 V of drive noise at a damping ratio of 0.2 (CONTROL-NOTES); leakage and
+   ``sigma1`` damp the 339 Hz mode within about 30 ms.
 4. *Dead-zone inverse on the feedforward's branch.* ``v = phi_r (u_d + theta2)/theta1 + (1 -
    phi_r)(u_d + theta4)/theta3`` with ``u_d = u_ff + u_fb`` and ``phi_r = (1 + tanh(u_ff/e0))/2``:
    the branch follows the sign of the noise-free flow (the direction the reference moves, held

@@ -1,4 +1,5 @@
-"""Tests of the adaptive backstepping law (:mod:`fmu_controller.adaptive`)."""
+"""Tests of the adaptive controller's default path (:mod:`fmu_controller.adaptive`,
+``state_feedback = 0``); the full-state path is tested in test_adaptive_full_state.py."""
 from __future__ import annotations
 
 import math
@@ -56,14 +57,16 @@ def test_paper_gain_set_is_the_papers_section_4():
 
 @pytest.mark.parametrize("name, value", [("k1", -1.0), ("gamma1", -0.1), ("e0", 0.0),
                                          ("v_max", 0.0), ("kappa", 1.5), ("proj_ratio", 0.5),
-                                         ("F_s", 1000.0), ("sample_delay", 0.5),
-                                         ("sample_delay", 2.0), ("sample_delay", -1.0)])
+                                         ("F_s", 1000.0), ("state_feedback", 0.5),
+                                         ("sample_delay", 2.0), ("sample_delay", -1.0),
+                                         ("learn_window", 2.5)])
 def test_validate_names_impossible_values(name, value):
     errors = adaptive.validate(dict(P, **{name: value}))
     assert errors and name in errors[0]
 
 
 def test_reset_sets_every_state_and_nominal_estimates():
+    """Bumpless start: the prefilter starts at rest on the measured x, not on x_ref."""
     s = fresh(x_ref=1e-4, x=2e-4)
     for spec in adaptive.STATES + adaptive.OUTPUTS + common.OUTPUTS:
         assert math.isfinite(getattr(s, spec.name)), spec.name
@@ -72,8 +75,8 @@ def test_reset_sets_every_state_and_nominal_estimates():
     assert s.alpha2_hat == pytest.approx(alpha2)
     assert s.theta2_hat / s.theta1_hat == pytest.approx(P["b_r"])
     assert s.theta4_hat / s.theta3_hat == pytest.approx(P["b_l"])
-    assert (s.x_d, s.x_d_dot, s.v) == (1e-4, 0.0, 0.0)
-    assert s.e == pytest.approx(1e-4)
+    assert (s.x_d, s.x_d_dot, s.v) == (2e-4, 0.0, 0.0)
+    assert s.e == 0.0
 
 
 @pytest.mark.parametrize("m_r, m_l, b_r, b_l", [(1.0, 0.95, 0.25, -0.30),
@@ -105,102 +108,75 @@ def test_reference_advances_by_one_step_of_the_prefilter():
     assert s.e == 0.0  # x_d(t) at the sample was the rest value
 
 
-def test_observer_is_stepped_exactly_at_high_velocity():
-    # |x2|/g dt = 0.05 * 5e8/2500 * 1e-3 = 10: forward Euler would multiply z_hat by -9
-    p = dict(P, mu0=0.0)
-    s = fresh(p)
-    s.z_hat = -5e-6
-    adaptive.update(s, p, 0.0, 0.0, 0.05, 0.0, 1e-3)
-    g = adaptive.stribeck_g(0.05, p)
-    assert s.z_hat == pytest.approx(g, rel=1e-3)  # settled on the sliding value g sign(x2)
+@pytest.mark.parametrize("delay", [0.0, 0.5, 1.0])
+def test_feedforward_is_the_exact_volume_over_the_interval_the_command_acts_on(delay):
+    """u_ff D_p K_m dt is the volume the reference needs over [t + d dt, t + (d+1) dt]:
+    A_c dx_d + dp_d/k_p + C_t int p_d, p_d = (m_c x_d'' + F_f,d)/A_c (friction off here)."""
+    p = dict(P, sample_delay=delay, sigma0=1e-9, sigma1=0.0, sigma2=0.0)
+    dt, omega, step = 1e-3, P["ref_omega"], 5e-4
+    r = prefilter.step(prefilter.at_rest(0.0), step, omega, 0.1)      # 0.1 s into a step
+    u_ff, _, _ = adaptive.feedforward(p, r, step, 0.0, dt)
+    t_a, t_b = 0.1 + delay * dt, 0.1 + (delay + 1.0) * dt
+
+    def x_d(t, h=1e-5):                 # the closed form and its second derivative
+        f = [step * prefilter.step_response(t + k * h, omega) for k in (-1, 0, 1)]
+        return f[1], (f[0] - 2.0 * f[1] + f[2]) / h ** 2
+
+    (x_a, a_a), (x_b, a_b) = x_d(t_a), x_d(t_b)
+    k_p = 4.0 * P["beta_e"] / P["V_t"]
+    p_a, p_b = P["m_c"] * a_a / P["A_c"], P["m_c"] * a_b / P["A_c"]
+    volume = P["A_c"] * (x_b - x_a) + (p_b - p_a) / k_p + P["C_t"] * 0.5 * (p_a + p_b) * dt
+    assert u_ff * P["D_p"] * P["K_m"] * dt == pytest.approx(volume, rel=1e-5)
 
 
-@pytest.mark.parametrize("omega_L", [1e9, P["omega_L"]])
-def test_flow_and_load_are_recovered_from_two_samples_of_the_plant(omega_L):
-    """The volume balance gives the delivered dead-zone output, the exact oil-column model the
-    force: a plant at rest under a 100 kN load step and a held 2 V command. The load estimate
-    is that force through a first-order filter of bandwidth omega_L (1e9: the one-step value)."""
-    p = dict(P, Gamma_u=0.0, omega_L=omega_L)
-    s = fresh(p)
-    state, F_load, v = (0.0, 0.0, 0.0, 0.0), 1e5, 2.0
-    for _ in range(3):
-        adaptive.update(s, p, 0.0, state[0], state[1], state[2], 1e-3)
-        s.v = s.v_last = v                         # hold a known command instead
-        state = physics.advance(state, (v, F_load), 1e-3, PLANT)
-    adaptive.update(s, p, 0.0, state[0], state[1], state[2], 1e-3)
-    u = physics.dead_zone(v, PLANT["m_r"], PLANT["m_l"], PLANT["b_r"], PLANT["b_l"])
-    assert s.u_delivered == pytest.approx(u, rel=1e-2)  # friction varies within the step
-    # lumped force minus the friction estimate: the load, up to the friction estimate's error,
-    # filtered over the three steps measured so far
-    filtered = F_load * -math.expm1(-omega_L * 3e-3)
-    assert abs(s.F_load_hat - filtered) < PLANT["F_s"]
+def test_inverse_stays_on_the_feedforward_branch_under_noise():
+    """Moving up (u_ff > 0), a feedback that asks for less flow than the feedforward never
+    flips the inverse across the band: v stays near the right break point, not at b_l."""
+    s = fresh()
+    for k in range(200):                     # 0.2 s into a 0.5 mm step, tracking exactly
+        adaptive.update(s, P, 5e-4, s.x_d, 0.0, 0.0, 1e-3)
+    assert s.u_ff > 0.1
+    for noise in (-0.3e-6, 0.3e-6, -0.6e-6):
+        t = SimpleNamespace(**vars(s))
+        adaptive.update(t, P, 5e-4, t.x_d + noise, 0.0, 0.0, 1e-3)
+        assert t.v > P["b_r"], noise
 
 
-# Each adaptive law alone, on a plant whose parameter differs from the controller's nominal
-# value: the estimate moves towards the true value, i.e. its term of V3 decreases.
-BASE = dict(P, **adaptive.GAIN_SETS["paper_structure"])
-BASE.update(delta0=0.0, delta1=0.0, delta2=0.0, gamma1=0.0, gamma2=0.0, gamma3=0.0,
-            gamma4=0.0, Gamma=0.0)
-LAWS = [
-    ("sigma0_hat", "delta0", 1e12, "sigma0", 1.3, lambda p: p["sigma0"]),
-    ("sigma1_hat", "delta1", 1e12, "sigma1", 1.3, lambda p: p["sigma1"]),
-    ("sigma2_hat", "delta2", 1e12, "sigma2", 1.3, lambda p: p["sigma2"]),
-    ("sigma2_hat", "delta2", 1e12, "sigma2", 0.7, lambda p: p["sigma2"]),
-    ("beta_hat", "gamma1", 1e-12, "K_m", 1.2, lambda p: 1.0 / adaptive.coefficients(p)[0]),
-    ("beta_hat", "gamma1", 1e-12, "K_m", 0.8, lambda p: 1.0 / adaptive.coefficients(p)[0]),
-    ("alpha2_hat", "gamma2", 1e6, "beta_e", 1.2, lambda p: adaptive.coefficients(p)[1]),
-    ("alpha3_hat", "gamma3", 1e-3, "C_t", 3.0, lambda p: adaptive.coefficients(p)[2]),
-    ("theta2_hat", "Gamma", 1e-3, "b_r", 1.3, lambda p: p["m_r"] * p["b_r"]),
-    ("theta2_hat", "Gamma", 1e-3, "b_r", 0.7, lambda p: p["m_r"] * p["b_r"]),
-]
+def _window(p, v, u_true, s=None):
+    """One learning window of a held ``v`` on a plant that delivers ``u_true`` [V of u]."""
+    s = s or fresh(p)
+    x, dt = 0.0, 1e-3
+    s.v = s.v_last = v
+    adaptive.update(s, p, 0.0, x, 0.0, 0.0, dt)
+    for _ in range(int(p["learn_window"]) + 1):
+        x += u_true * p["D_p"] * p["K_m"] / p["A_c"] * dt
+        s.v = s.v_last = v                    # the command held, whatever the law computed
+        adaptive.update(s, p, 0.0, x, 0.0, 0.0, dt)
+    return s
 
 
-@pytest.mark.parametrize("estimate, gain, value, name, factor, true_value", LAWS)
-def test_each_adaptive_law_moves_its_estimate_towards_the_truth(estimate, gain, value, name,
-                                                                factor, true_value):
-    plant = dict(PLANT, **{name: PLANT[name] * factor})
-    run = simulate(adaptive, dict(BASE, **{gain: value}), plant, lambda t: 5e-4,
-                   lambda t: 0.0, t_end=0.6)
-    start, end = run[estimate][0], run[estimate][-1]
-    target = true_value(dict(P, **plant))
-    assert abs(end - target) < abs(start - target)
-    assert abs(end - start) > 1e-12 * abs(start)  # well above rounding
+def test_dead_band_learning_moves_only_on_errors_above_its_dead_zone():
+    """A window on the right branch whose delivered flow says b_r = 0.35 V moves theta2 up;
+    one that differs from the estimate by less than learn_dead_zone moves nothing."""
+    p = dict(P, Gamma_u=1e3)
+    s = _window(p, 1.0, 1.0 - 0.35)
+    assert s.u_delivered == pytest.approx(0.65, rel=1e-6)
+    assert s.theta2_hat / s.theta1_hat > P["b_r"] + 0.05
+    s = _window(p, 1.0, 1.0 - P["b_r"] - 0.5 * P["learn_dead_zone"])
+    assert (s.theta1_hat, s.theta2_hat) == (P["m_r"], P["m_r"] * P["b_r"])
+    s = _window(p, 0.0, 0.0)                 # inside the band: nothing to learn from
+    assert (s.theta3_hat, s.theta4_hat) == (P["m_l"], P["m_l"] * P["b_l"])
 
 
-def test_disturbance_bound_only_grows_while_z3_is_not_zero():
-    run = simulate(adaptive, dict(BASE, gamma4=1.0), None, lambda t: 5e-4, lambda t: 0.0,
-                   t_end=0.3)
-    assert np.all(np.diff(run["D_hat"]) >= 0.0) and run["D_hat"][-1] > 0.0
-
-
-def test_paper_gains_read_in_si_do_not_track():
-    """Documenting GAIN_SETS["paper"]: gamma1 = 0.02 drives beta_hat to its projection bound
-    within 50 ms, mu0 = 0.01 m/s drives z_hat to its bound, and with 3 V/m of position gain
-    the piston drifts far from the 0.5 mm step (the wrong way, here)."""
-    p = dict(P, **adaptive.GAIN_SETS["paper"])
-    run = simulate(adaptive, p, None, lambda t: 5e-4, lambda t: 0.0, t_end=3.0)
-    alpha1 = adaptive.coefficients(p)[0]
-    i50 = int(0.05 / 1e-3)
-    assert run["beta_hat"][i50] == pytest.approx(1.0 / (alpha1 * p["proj_ratio"]))
-    assert np.max(np.abs(run["z_hat"])) == pytest.approx(
-        p["proj_ratio"] * p["F_s"] / p["sigma0"])
-    assert np.max(np.abs(run["e"][run["time"] >= 2.0])) > 100e-6   # target: 1 um
-
-
-# The sampled loop linearised: plant and controller without friction and dead band (their
-# linear core), Jacobian of the one-step map by central differences, at rest.
-DYNAMIC = ("F_load_hat", "x_last", "xdot_last", "p_L_last", "v_last", "F_f_hat_last")
-LINEAR = dict(sigma0=1.0, sigma1=0.0, sigma2=0.0, F_c=1e6, F_s=1e6, b_r=0.0, b_l=0.0,
+# The sampled loop linearised at rest (dead band removed, learning off): plant presliding on
+# its bristles or sliding with viscous friction only (the least damped case), Jacobian of the
+# one-step map by central differences; Kp and Ki scaled together by `factor`.
+def spectral_radius(factor=1.0, beta_e=1.0, dt=1e-3, delay=0, regime="sliding"):
+    pc = dict(P, Kp=P["Kp"] * factor, Ki=P["Ki"] * factor, Gamma_u=0.0, b_r=0.0, b_l=0.0,
               m_r=1.0, m_l=1.0)
-
-
-def spectral_radius(gains, slope, beta_e, dt=1e-3, delay=0):
-    """Largest |eigenvalue| of the loop at rest; ``delay=1``: the plant applies the previous
-    command (a Jacobi master), which then is a state of the loop too."""
-    pc = dict(P, **gains)
-    pc.update(LINEAR, mu0=0.0, Gamma_u=0.0)
-    pp = dict(PLANT, **LINEAR)
-    pp.update(m_r=slope, m_l=slope, beta_e=PLANT["beta_e"] * beta_e)
+    pp = dict(PLANT, b_r=0.0, b_l=0.0, m_r=1.0, m_l=1.0, beta_e=PLANT["beta_e"] * beta_e)
+    if regime == "sliding":
+        pp.update(sigma0=1.0, sigma1=0.0, F_c=1e6, F_s=1e6)
     names = [v.name for v in adaptive.STATES + adaptive.OUTPUTS] + ["v", "x_d", "e"]
 
     def step(vec):
@@ -212,40 +188,33 @@ def spectral_radius(gains, slope, beta_e, dt=1e-3, delay=0):
 
     s = fresh(pc)
     vec = np.array([0.0] * 4 + [getattr(s, n) for n in names])
-    for _ in range(50):
-        vec = step(vec)
-    memory = DYNAMIC + (("v",) if delay else ())
-    keep = [0, 1, 2] + [4 + names.index(n) for n in memory]    # x, xdot, p_L and the memory
+    memory = ("v_i", "v") if delay else ("v_i",)
+    keep = [0, 1, 2] + ([3] if regime == "presliding" else []) + [4 + names.index(n)
+                                                                  for n in memory]
     h = np.maximum(np.abs(vec), 1.0) * 1e-7
-    h[:3] = (1e-9, 1e-8, 1.0)
+    h[:4] = (1e-10, 1e-9, 1e-1, 1e-12)
     jac = np.empty((len(keep), len(keep)))
     for j, i in enumerate(keep):
         d = np.zeros_like(vec)
         d[i] = h[i]
         jac[:, j] = ((step(vec + d) - step(vec - d)) / (2 * h[i]))[keep]
-    return float(max(abs(np.linalg.eigvals(jac))))
+    eigenvalues = [e for e in np.linalg.eigvals(jac) if abs(e - 1.0) > 1e-7]  # z - x conserved
+    return float(max(abs(np.array(eigenvalues))))
 
 
-def test_sampled_loop_is_stable_over_slope_and_bulk_modulus_errors():
-    """Default gains: stable over +-20 % slope and beta_e; the paper's full cancellation
-    (kappa = 1) and the default gains doubled are not (the 339 Hz mode sampled at 1 kHz)."""
-    grid = [(s, b) for s in (0.8, 1.0, 1.2) for b in (0.8, 1.0, 1.2)]
-    default = adaptive.GAIN_SETS["default"]
-    assert max(spectral_radius(default, s, b) for s, b in grid) < 1.0
-    assert spectral_radius(dict(default, kappa=1.0), 1.2, 1.2) > 1.0
-    assert spectral_radius(dict(default, k1=240.0, k2=500.0, k3=820.0), 1.0, 1.0) > 1.0
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+@pytest.mark.parametrize("delay", [0, 1])
+def test_position_loop_is_stable_over_0_to_1_sample_of_delay(dt, delay):
+    """The default gains in either master and at either step, over beta_e x0.8..1.2 and both
+    friction regimes: stable (the margins of the module docstring)."""
+    for beta_e in (0.8, 1.0, 1.2):
+        for regime in ("sliding", "presliding"):
+            assert spectral_radius(1.0, beta_e, dt, delay, regime) < 1.0, (beta_e, regime)
 
 
-def test_predictor_restores_the_loop_in_a_jacobi_master():
-    """sample_delay = 1 in a Jacobi master (command applied one sample later): with the model
-    exact the loop is the Gauss-Seidel loop one sample later (the same eigenvalues plus 0),
-    and it stays stable over +-20 % beta_e. Without the predictor, or with it in a
-    Gauss-Seidel master, the loop is unstable. (Slope and beta_e +20 % together reach about
-    1.11 here, without the dead-band learning that the full loop has.)"""
-    default = adaptive.GAIN_SETS["default"]
-    jacobi = dict(default, sample_delay=1.0)
-    assert spectral_radius(jacobi, 1.0, 1.0, delay=1) == pytest.approx(
-        spectral_radius(default, 1.0, 1.0), rel=1e-4)
-    assert max(spectral_radius(jacobi, 1.0, b, delay=1) for b in (0.8, 1.2)) < 1.0
-    assert spectral_radius(default, 1.0, 1.0, delay=1) > 1.0
-    assert spectral_radius(jacobi, 1.0, 1.0) > 1.0
+def test_gain_margins_are_those_of_the_docstring():
+    """1 ms, sliding: Gauss-Seidel unstable between x2.7 and x2.9 of the gains nominally, and
+    between x1.9 and x2.1 with beta_e x0.8; a Jacobi master still stable at x6."""
+    assert spectral_radius(2.7) < 1.0 < spectral_radius(2.9)
+    assert spectral_radius(1.9, 0.8) < 1.0 < spectral_radius(2.1, 0.8)
+    assert spectral_radius(6.0, 1.0, delay=1) < 1.0

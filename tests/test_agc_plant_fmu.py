@@ -208,3 +208,50 @@ def test_load_stiffness_inputs_follow_the_physics(harness):
         assert h.step(1e-3) == 0
         state = physics.advance(state, u, 1e-3, P)
     assert h.get("x", "xdot", "p_L", "z") == list(state)
+
+
+def test_ideal_sensors_by_default_measure_exactly(harness):
+    h = harness({"x_start": 1.5e-4, "p_L_start": 2e5})
+    for _ in range(5):
+        held(h, 1.0, 0.002)
+        x, xdot, p_L, x_m, xdot_m, p_L_m = h.get("x", "xdot", "p_L", "x_m", "xdot_m", "p_L_m")
+        assert (x_m, xdot_m, p_L_m) == (x, xdot, p_L)
+
+
+def test_realistic_sensors_are_the_model_and_restore_bit_for_bit(harness):
+    """The realistic set: x_m is fmu_plant.sensors' encoder reading of x, xdot_m its difference
+    quotient; getFMUstate/serialisation restore the noise sequence exactly."""
+    from types import SimpleNamespace
+
+    from fmu_plant import sensors
+
+    p = dict(sensors.SENSOR_SETS["realistic"], sensor_seed=4.0)
+    h = harness(p)
+    model = SimpleNamespace(**{v.name: v.start for v in sensors.STATES + sensors.OUTPUTS})
+    sensors.reset(model, p, *h.get("x", "xdot", "p_L"))
+    names = ("x_m", "xdot_m", "p_L_m")
+    assert list(h.get(*names)) == [model.x_m, model.xdot_m, model.p_L_m]
+    for _ in range(20):
+        held(h, 1.0, 1e-3)
+        sensors.measure(model, p, *h.get("x", "xdot", "p_L"), 1e-3)
+        assert list(h.get(*names)) == [model.x_m, model.xdot_m, model.p_L_m]
+    assert h.get("p_L_m") != h.get("p_L")
+    state, t_saved = h.fmu.getFMUstate(), h.time
+    blob = h.fmu.serializeFMUstate(state)
+    held(h, 1.0, 0.01)
+    first = h.get(*names)
+    for restore in (lambda: h.fmu.setFMUstate(state),
+                    lambda: h.fmu.setFMUstate(h.fmu.deSerializeFMUstate(blob))):
+        restore()
+        h.time = t_saved
+        held(h, 1.0, 0.01)
+        assert h.get(*names) == first
+    h.fmu.freeFMUstate(state)
+
+
+@pytest.mark.parametrize("name, value", [("sensor_delay", 5.0), ("x_noise", -1e-9),
+                                         ("sensor_seed", 0.5)])
+def test_impossible_sensor_parameter_fails_initialisation_with_its_name(harness, name, value):
+    h = harness({name: value})
+    assert h.step(1e-3) != 0
+    assert any(f"{name} = " in e for e in h.errors())

@@ -31,9 +31,9 @@ NOT_SETTLED = {
                               "dead band (steady error of order 100 um, fmu_controller."
                               "backstepping); the same in any master",
 }
-#: Controller start values for a Jacobi master: the adaptive controller compensates the one
-#: sample of delay of the Jacobi exchange (fmu_controller.adaptive, "Computation delay").
-JACOBI_START = {"AdaptiveBacksteppingController": {"sample_delay": 1.0}}
+#: Controller start values for a Jacobi master: none, every controller runs at its defaults
+#: (the adaptive controller's serve any master: fmu_controller.adaptive, ``sample_delay``).
+JACOBI_START: dict = {}
 
 log_output_level(CosimLogLevel.ERROR)
 
@@ -159,3 +159,41 @@ def test_two_loops_in_one_execution_are_independent(fmu_dir):
     assert alone[0] != alone[1]  # the loops really differ
     for slave, expected in zip(slaves, alone):
         assert together.values(slave, PLANT_STATE) == expected
+
+
+def test_realistic_loop_from_the_exported_ssp_meets_the_targets(fmu_dir, tmp_path):
+    """The adaptive loop exported with the realistic sensor set, loaded by libcosim from the
+    .ssp with a plain initialisation (nothing set by hand): it ends where the project's Jacobi
+    master ends (to rounding: libcosim's nanosecond clock gives step sizes a rounding off
+    1 ms, which the exact discretisations see), and that run meets the step targets of issue
+    12."""
+    import numpy as np
+
+    from fmu_plant import sensors
+    from orchestrator import metrics, ssp
+    from orchestrator.system import agc_system
+
+    plant = require_fmu(fmu_dir, "AgcPlant")
+    controller = require_fmu(fmu_dir, "AdaptiveBacksteppingController")
+    system = agc_system(plant, controller, plant_start=sensors.SENSOR_SETS["realistic"])
+    path = ssp.export_ssp(system, tmp_path / "realistic.ssp", stop_time=STOP, step_size=STEP,
+                          inputs={"controller.x_ref": X_REF})
+    execution = libcosim.CosimExecution.from_ssp_file(str(path))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    assert execution.simulate_until(int(round(STOP * NS)))
+    vr = refs(plant)
+    final = dict(zip(PLANT_STATE, observer.last_real_values(index["plant"],
+                                                              [vr[n] for n in PLANT_STATE])))
+    result = system.run(STOP, STEP, inputs={"controller.x_ref": X_REF}, coupling="jacobi",
+                        record=[f"plant.{n}" for n in PLANT_STATE] + ["controller.x_d",
+                                                                      "controller.v"],
+                        progress=False)
+    for n in PLANT_STATE:
+        scale = {"x": 1e-3, "xdot": 1e-3, "p_L": 1e6, "z": 1e-6}[n]
+        assert final[n] == pytest.approx(float(result[f"plant.{n}"][-1]), rel=1e-9,
+                                         abs=1e-9 * scale), n
+    m = metrics.from_result(result)
+    assert m["peak_abs_e_m"] <= 2e-6 and m["settle_time_s"] <= 1.0
+    assert np.std(np.asarray(result["controller.v"])[-1000:]) <= 10e-3
