@@ -1,4 +1,4 @@
-"""The control-performance report of issue 7: ``agc-cosim report`` writes ``docs/results.md``.
+"""The control-performance report of issues 7 and 12: ``agc-cosim report`` writes ``docs/results.md``.
 
 ``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
 [--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
@@ -27,9 +27,10 @@ from orchestrator import build as builder
 from orchestrator.cli import command, ensure_fmus, gain_set
 
 from orchestrator.report_cases import (
-    CHATTER_MAX, CHATTER_SPAN, CHATTER_WINDOW, LC_CHANGES, LC_V_PP, LC_WINDOW, LOAD_PEAK,
-    LOAD_RECOVERY, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY, TOL, Case, Config, fmt_mv, fmt_s,
-    fmt_um, passes, plan, run_all, yes)
+    CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_V_PP, LC_WINDOW, LOAD_PEAK,
+    LOAD_RECOVERY, MASTER_NAMES, MASTERS, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY,
+    SETTLED_FROM, SINE_RMS_MAX, TOL, Case, Config, fmt_mv, fmt_s, fmt_um, passes, plan, run_all,
+    yes)
 
 
 def table(header, rows) -> list[str]:
@@ -50,18 +51,94 @@ class Report:
         return None if out is None else out.get("metrics")
 
     def cases(self, config, kind):
-        return [k for c, k in self.results if c == config and (k.factors != ()) == (
-            kind == "model error") and (k.scenario == "load-step") == (kind == "load")]
+        """The cases of ``config`` of ``kind``: nominal (the steps), model error, load, sine."""
+        def kind_of(k):
+            if k.scenario == "steps-60s":
+                return "minute"
+            if k.factors:
+                return "model error"
+            return {"load-step": "load", "sine": "sine"}.get(k.scenario, "nominal")
+        return [k for c, k in self.results if c == config and kind_of(k) == kind]
+
+    def worst(self, config, kind, key):
+        values = [m[key] for k in self.cases(config, kind)
+                  if (m := self.get(config, k)) is not None]
+        return max(values) if values else math.nan
+
+    def targets(self, sensors: str) -> list[str]:
+        """Issue 12's targets for the adaptive controller at its defaults, one row per master."""
+        rows = []
+        for coupling in MASTERS:
+            a = Config("adaptive", "default", coupling, sensors)
+            if not self.cases(a, "nominal"):
+                continue
+            steps = [self.get(a, k) for k in self.cases(a, "nominal")]
+            load = [self.get(a, k) for k in self.cases(a, "load")]
+            sine = [self.get(a, k) for k in self.cases(a, "sine")]
+            errors = [(k, self.get(a, k)) for k in self.cases(a, "model error")]
+            if None in steps + load + sine:
+                rows.append([MASTER_NAMES[coupling]] + ["failed"] * 9)
+                continue
+            def top(ms, key):
+                return max((m[key] for m in ms), default=math.nan)
+
+            peak, settled = top(steps, "peak_abs_e_m"), top(steps, "settle_time_s")
+            std = top(steps + load, "drive_std_V")
+            cycle = any(m["limit_cycle"] for m in steps + load)
+            lp, lb = top(load, "load_peak_abs_e_m"), top(load, "load_recovery_s")
+            rms = top(sine, "rms_e_after_1s_m")
+            met = sum(m is not None and passes("model error", k.scenario, m) for k, m in errors)
+            ok = (peak <= PEAK_MAX and settled <= SETTLED_FROM and std <= DRIVE_STD_MAX
+                  and not cycle and lp <= LOAD_PEAK and lb <= LOAD_RECOVERY
+                  and rms <= SINE_RMS_MAX and met == len(errors))
+            rows.append([MASTER_NAMES[coupling], fmt_um(peak), fmt_s(settled), fmt_mv(std),
+                         yes(cycle), fmt_um(lp), fmt_s(lb), fmt_um(rms),
+                         f"{met} of {len(errors)}" if errors else "-", yes(ok)])
+        return table(["master", f"step peak abs e [um] (<= {fmt_um(PEAK_MAX)})",
+                      f"settled from [s] (<= {SETTLED_FROM:g})",
+                      f"drive std at rest [mV] (<= {fmt_mv(DRIVE_STD_MAX)})", "limit cycle",
+                      f"load: peak [um] (<= {fmt_um(LOAD_PEAK)})",
+                      f"load: back within 1 um [s] (<= {LOAD_RECOVERY:g})",
+                      f"sine: RMS e [um] (<= {fmt_um(SINE_RMS_MAX)})",
+                      "model errors met", "all met"], rows)
+
+    def against_pid(self, sensors: str) -> list[str]:
+        """The adaptive controller beside the PID and backstepping under the same sensors."""
+        rows = []
+        for coupling in MASTERS:
+            for controller in ("adaptive", "pid", "backstepping"):
+                c = Config(controller, "default", coupling, sensors)
+                if not self.cases(c, "nominal"):
+                    continue
+                cells = [self.worst(c, "nominal", "peak_abs_e_m"),
+                         max(self.worst(c, "nominal", "drive_std_V"),
+                             self.worst(c, "load", "drive_std_V")),
+                         self.worst(c, "load", "load_peak_abs_e_m"),
+                         self.worst(c, "load", "load_recovery_s"),
+                         self.worst(c, "sine", "rms_e_after_1s_m")]
+                errors = [self.get(c, k) for k in self.cases(c, "model error")]
+                rows.append([MASTER_NAMES[coupling] if controller == "adaptive" else "",
+                             controller, fmt_um(cells[0]), fmt_mv(cells[1]), fmt_um(cells[2]),
+                             fmt_s(cells[3]), fmt_um(cells[4]),
+                             fmt_um(max((m["abs_e_at_2.5s_m"] for m in errors if m),
+                                        default=math.nan)) if errors else "-"])
+        return table(["master", "controller", "step peak abs e [um]", "drive std at rest [mV]",
+                      "load: peak [um]", "load: back within 1 um [s]", "sine: RMS e [um]",
+                      "model errors: worst abs e at 2.5 s [um]"], rows)
 
     def nominal(self) -> list[str]:
         rows = []
         for c in self.configs:
+            if c.sensors != "ideal" or c.coupling != "gauss-seidel":
+                continue
             for k in self.cases(c, "nominal"):
+                if k.scenario not in SETTLE_BY:
+                    continue
                 m, paper, i = self.get(c, k), PAPER[c.controller], int(k.scenario == "step-down")
                 t_at, dev = paper.get("steady", (paper.get("settle", (2.0, 2.2))[i], TOL))
                 cells = ["failed"] * 6 if m is None else [
                     fmt_um(m["peak_abs_e_m"]), fmt_s(m["settle_time_s"]),
-                    fmt_um(m[f"abs_e_at_{t_at:g}s_m"]), fmt_mv(m["chatter_rms_V"]),
+                    fmt_um(m[f"abs_e_at_{t_at:g}s_m"]), fmt_mv(m["drive_std_V"]),
                     yes(m["limit_cycle"]), yes(passes("nominal", k.scenario, m))]
                 settle = fmt_s(paper["settle"][i]) if "settle" in paper else "-"
                 rows.append([c.label, k.scenario, fmt_um(paper["peak"][i]), cells[0], settle,
@@ -69,8 +146,8 @@ class Report:
                              + fmt_um(dev), *cells[2:]])
         return table(["configuration", "step", "paper: peak abs e [um]", "ours: peak abs e [um]",
                       "paper: settled from [s]", "ours: settled from [s]", "t [s]",
-                      "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: v chatter [mV]",
-                      "limit cycle", "nominal target met"], rows)
+                      "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: drive std [mV]",
+                      "limit cycle", "issue 12 step target met"], rows)
 
     def model_summary(self) -> list[str]:
         rows = []
@@ -114,47 +191,6 @@ class Report:
                       "load: peak abs e [um]", "load: back within 1 um after [s]",
                       "v chatter after recovery [mV]", "limit cycle", "load target met"], rows)
 
-    def summary(self) -> list[str]:
-        """Issue 7's targets for the adaptive controller with its default gains."""
-        rows, a = [], Config("adaptive", "default")
-        for k in self.cases(a, "nominal"):
-            m = self.get(a, k)
-            if m is None:
-                continue
-            rivals = [(c, self.get(c, k)) for c in self.configs if c.controller != "adaptive"
-                      and c.coupling == a.coupling and self.get(c, k) is not None]
-            best = min(rivals, key=lambda cm: cm[1]["peak_abs_e_m"], default=None)
-            rows += [[f"{k.scenario}: peak abs e <= {fmt_um(PEAK_MAX)} um",
-                      f"{fmt_um(m['peak_abs_e_m'])} um", yes(m["peak_abs_e_m"] <= PEAK_MAX)],
-                     [f"{k.scenario}: abs e < 1 um from {SETTLE_BY[k.scenario]:g} s",
-                      f"from {fmt_s(m['settle_time_s'])} s",
-                      yes(m["settle_time_s"] <= SETTLE_BY[k.scenario])],
-                     [f"{k.scenario}: no chattering (v chatter < {fmt_mv(CHATTER_MAX)} mV), "
-                      "no limit cycle", f"{fmt_mv(m['chatter_rms_V'])} mV, limit cycle "
-                      f"{yes(m['limit_cycle'])}",
-                      yes(m["chatter_rms_V"] < CHATTER_MAX and not m["limit_cycle"])]]
-            if best:
-                rows.append([f"{k.scenario}: smaller peak abs e than every baseline run",
-                             f"{fmt_um(m['peak_abs_e_m'])} vs {fmt_um(best[1]['peak_abs_e_m'])}"
-                             f" um ({best[0].label})",
-                             yes(m["peak_abs_e_m"] < best[1]["peak_abs_e_m"])])
-        for c in (a, Config("adaptive", "default", "jacobi")):
-            ks = [k for k in self.cases(c, "model error")]
-            ms = [self.get(c, k) for k in ks]
-            if ks:
-                met = sum(m is not None and passes("model error", k.scenario, m)
-                          for k, m in zip(ks, ms))
-                rows.append([f"{c.label}: model error, abs e < 1 um by {MODEL_SETTLE_BY:g} s, "
-                             "no limit cycle", f"{met} of {len(ks)} runs", yes(met == len(ks))])
-            for k in self.cases(c, "load"):
-                m = self.get(c, k)
-                if m is not None:
-                    rows.append([f"{c.label}: load step, peak < {fmt_um(LOAD_PEAK)} um, back "
-                                 f"within 1 um in {LOAD_RECOVERY:g} s",
-                                 f"{fmt_um(m['load_peak_abs_e_m'])} um, "
-                                 f"{fmt_s(m['load_recovery_s'])} s", yes(passes("load", "", m))])
-        return table(["target (adaptive controller, default gains)", "measured", "met"], rows)
-
 
 # ---- figures ------------------------------------------------------------------------------
 def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
@@ -166,13 +202,14 @@ def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
     folder.mkdir(parents=True, exist_ok=True)
     runs = {}
     for (c, k), out in results.items():
-        if "data" in out and not k.factors and c.coupling == "gauss-seidel":
+        if ("data" in out and not k.factors and c.coupling == "gauss-seidel"
+                and k.scenario != "steps-60s"):
             runs.setdefault(k.scenario, {})[c] = Result(out["names"], out["data"])
     written = []
     for scenario, by_config in runs.items():
         s = scenarios.load(scenario)
-        for suffix, pick in (("", lambda c: c.gains == "default"),
-                             ("-paper", lambda c: c.gains != "default")):
+        for suffix, pick in (("", lambda c: c.gains == "default" and c.sensors == "realistic"),
+                             ("-paper", lambda c: c.gains != "default" and c.sensors == "ideal")):
             chosen = {(c.controller if not suffix else c.label): r
                       for c, r in by_config.items() if pick(c)}
             if chosen:
@@ -180,12 +217,58 @@ def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
                 path = plots.plot_runs(chosen, folder / f"{scenario}{suffix}.png",
                                        title=f"{scenario}: {s.description}",
                                        x_ref=(t, s.value_at("controller.x_ref", t)))
-                written.append((f"{scenario}, {'default' if not suffix else 'paper'} gains",
-                                path))
+                written.append((f"{scenario}, " + ("default gains, realistic sensors"
+                                                   if not suffix else "paper gains"), path))
     steps = [s for s in ("step-up", "step-down") if s in runs]
     if steps:
         written.append(("abs e on a log scale", _abs_error(runs, steps, folder / "abs-error.png")))
+    minute = {k: Result(out["names"], out["data"]) for (c, k), out in results.items()
+              if k.scenario == "steps-60s" and "data" in out}
+    if minute:
+        written.insert(0, ("the adaptive controller's estimates over a minute of steps",
+                           _estimates(minute, folder / "estimates.png")))
     return written
+
+
+def _estimates(runs: dict, path) -> Path:
+    """Dead-band estimates (break points, slopes) and the load estimate over time, with the
+    plant's true values dashed, for each run of the minute of steps."""
+    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.plots set the Agg backend
+
+    from fmu_plant import physics
+
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 8), constrained_layout=True)
+    for i, (case, r) in enumerate(runs.items()):
+        colour, label = f"C{i}", case.label
+        truth = {name: physics.DEFAULTS[name] * dict(case.factors).get("break points", 1.0)
+                 for name in ("b_r", "b_l")}
+        axes[0].plot(r.time, r["controller.theta2_hat"] / r["controller.theta1_hat"],
+                     color=colour, lw=1, label=f"b_r estimate, {label}")
+        axes[0].plot(r.time, r["controller.theta4_hat"] / r["controller.theta3_hat"],
+                     color=colour, lw=1, ls="-.", label=f"b_l estimate, {label}")
+        for value in truth.values():
+            axes[0].axhline(value, color=colour, ls=":", lw=0.8)
+        axes[1].plot(r.time, r["controller.theta1_hat"], color=colour, lw=1,
+                     label=f"m_r estimate, {label}")
+        axes[1].plot(r.time, r["controller.theta3_hat"], color=colour, lw=1, ls="-.",
+                     label=f"m_l estimate, {label}")
+        axes[2].plot(r.time, r["controller.F_load_hat"] / 1e3, color=colour, lw=0.8,
+                     label=f"F_load_hat, {label}")
+    for value in (physics.DEFAULTS["m_r"], physics.DEFAULTS["m_l"]):
+        axes[1].axhline(value, color="k", ls=":", lw=0.8)
+    axes[0].set_ylabel("break point [V]")
+    axes[0].set_title("dead-band learning (dotted: the plant's values); projection bound x4")
+    axes[1].set_ylabel("slope [1]")
+    axes[2].set_ylabel("load estimate [kN]")
+    axes[2].set_title("load estimate (reported, not fed back): within the static friction "
+                      "at rest, no load applied")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="x-small", ncol=2, loc="upper right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _abs_error(runs, steps, path) -> Path:
@@ -312,9 +395,22 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    " um) is a simulation with "
                    "exact, noise-free sensors and a 4th-order prefiltered reference that the "
                    "controller differentiates exactly; the paper's are from a test rig. The "
-                   "default gain set also adds what the paper lacks (CONTROL-NOTES.md): a load "
-                   "estimate, dead-band learning from the measured flow, kappa = "
-                   f"{gain_set('adaptive', 'default')['kappa']:g}.")
+                   "default is not the paper's full-state law but its model run along the "
+                   "shaped reference (feedforward) with position feedback, the dead band learned "
+                   "from the measured volume (fmu_controller/adaptive.py).")
+    c = Config("adaptive", "full_state", "gauss-seidel", "realistic")
+    mf, mj = rep.get(c, up), rep.get(Config("adaptive", "full_state", "jacobi"), up)
+    if mf is not None:
+        text = (f"- **Why the default changed (issue 12).** The paper's full-state law tuned on "
+                f"ideal sensors (gain set full_state, the previous default) peaks at "
+                f"{fmt_um(mf['peak_abs_e_m'])} um with the realistic sensors and its drive's "
+                f"standard deviation at rest is {fmt_mv(mf['drive_std_V'])} mV: it feeds the "
+                "measured velocity (an encoder difference) and pressure back through its "
+                "z2-z3 pair near 1500 rad/s")
+        if mj is not None:
+            text += (f"; in a Jacobi master at its Gauss-Seidel setting it peaks at "
+                     f"{fmt_um(mj['peak_abs_e_m'])} um (limit cycle {yes(mj['limit_cycle'])})")
+        out.append(text + ".")
     if ml is not None:
         from orchestrator import scenario as scenarios
 
@@ -334,6 +430,45 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    "t_k, so the plant applies the command one step later).** Step-up: " + "; ".join(
                        f"{c.label}: peak {fmt_um(m['peak_abs_e_m'])} um, limit cycle "
                        f"{yes(m['limit_cycle'])}" for c, m in jac if m is not None) + ".")
+    return out + [""]
+
+
+def estimates_text(rep: Report) -> list[str]:
+    """What the minute of steps shows: the range of each estimate, against its truth."""
+    from fmu_plant import physics
+
+    out = []
+    for (c, k), outcome in rep.results.items():
+        if k.scenario != "steps-60s" or "data" not in outcome:
+            continue
+        names, data = outcome["names"], outcome["data"]
+
+        def col(name):
+            return data[:, names.index(f"controller.{name}")]
+
+        f = dict(k.factors).get("break points", 1.0)
+        b_r = col("theta2_hat") / col("theta1_hat")
+        b_l = col("theta4_hat") / col("theta3_hat")
+        t = data[:, 0]
+        last = t >= t[-1] - 10.0
+        out.append(f"- {c.label}, {k.label}: b_r estimate {b_r[0]:.3g} -> {b_r[-1]:.3g} V "
+                   f"(plant {physics.DEFAULTS['b_r'] * f:.3g}; over the last 10 s "
+                   f"{b_r[last].min():.3g}..{b_r[last].max():.3g}), b_l estimate "
+                   f"{b_l[0]:.3g} -> {b_l[-1]:.3g} V (plant {physics.DEFAULTS['b_l'] * f:.3g}); "
+                   f"slopes m_r {col('theta1_hat').min():.3g}..{col('theta1_hat').max():.3g}, "
+                   f"m_l {col('theta3_hat').min():.3g}..{col('theta3_hat').max():.3g} "
+                   f"(projection: x{gain_set('adaptive', 'default')['proj_ratio']:g}); "
+                   f"F_load_hat {col('F_load_hat').min() / 1e3:.3g}..."
+                   f"{col('F_load_hat').max() / 1e3:.3g} kN.")
+    if out:
+        out.append("- The paper's Lyapunov adaptation gains (delta0..2, gamma1..4, Gamma) stay 0 "
+                   "in the default: its laws act on z2 and z3, the velocity and pressure errors "
+                   "of the full-state law, which the default does not feed back (noise); in SI "
+                   "their regressors are so small that useful rates need gains of order 1e21 "
+                   "(fmu_controller/adaptive_full_state.py). What adapts is the dead band, "
+                   "learned from the measured delivered volume over 50 ms windows with a dead "
+                   "zone of 0.05 V in the adaptation: noise alone does not move it "
+                   "(fmu_controller/adaptive.py, step 5).")
     return out + [""]
 
 
@@ -366,14 +501,21 @@ def _method() -> list[str]:
             f"- peak abs e: max abs(e) over the run (before the load step in load-step); "
             f"settled from: the first sample after which abs(e) < {fmt_um(TOL)} um to the end "
             "(0.000: it never reached 1 um; never: it is outside at the end).",
-            f"- v chatter: RMS of v minus its centred {CHATTER_WINDOW * 1e3:g} ms moving average over the "
-            f"last {CHATTER_SPAN:g} s of the run, with the reference at rest (load-step: before "
-            f"the load, and from {LOAD_RECOVERY:g} s after it to the end); below {fmt_mv(CHATTER_MAX)} mV (2 % of the "
-            "dead band) the command is smooth.",
+            "- drive std at rest: the standard deviation of v over the last second of the run "
+            "(load-step: the second before the load); with sensor noise this is the drive's "
+            "noise. (The chattering measure of `agc-cosim run`, RMS of v about its centred "
+            f"{CHATTER_WINDOW * 1e3:g} ms moving average over the last {CHATTER_SPAN:g} s, is "
+            "in the CSVs' metrics.)",
             f"- limit cycle: in the last {LC_WINDOW:g} s, v swings by more than "
-            f"{fmt_mv(LC_V_PP)} mV peak to peak with at least {LC_CHANGES} sign changes of "
+            f"{fmt_mv(LC_V_PP)} mV plus 6.5 times its standard deviation there (the swing of "
+            f"white noise over 500 samples) with at least {LC_CHANGES} sign changes of "
             "v - mean(v) in each half of that window, or abs(e) leaves the 1 um band at least "
             "twice (a steady offset leaves it once).",
+            "- sine: RMS of e after the first second of the 2 Hz, 0.2 mm sine set-point.",
+            "- masters: the project's fmpy master in Gauss-Seidel (controller, then plant), "
+            "Gauss-Seidel with the plant first, and Jacobi (every FMU from the outputs at t_k, "
+            "as libcosim and ecos run them; tests/test_interop_libcosim.py and "
+            "tests/test_interop_ecos_targets.py hold those tools to this master's trajectory).",
             "- model error: the plant alone changed (`--set plant.NAME=...`), the controller keeps "
             "the nominal values. Each group alone at both extremes (friction = sigma0, sigma1, "
             "sigma2, F_c, F_s x1.3 / x0.7; break points b_r, b_l x1.3 / x0.7; slopes m_r, m_l "
@@ -384,15 +526,11 @@ def _method() -> list[str]:
 def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir=None,
              jobs=1, argv=()) -> dict:
     """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome})."""
-    from fmpy import read_model_description
-
     from orchestrator.sampling import nominal_values
 
     start = time.perf_counter()
     ctrl = fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu"
-    has_delay = any(v.name == "sample_delay"
-                    for v in read_model_description(str(ctrl)).modelVariables)
-    runs = plan(quick, has_delay)
+    runs = plan(quick)
     results = run_all(runs, fmu_dir, csv_dir, jobs)
     rep = Report(results)
     figs = figures(results, figure_dir)
@@ -400,21 +538,35 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
     n = len({id(v) for v in results.values()})
     rel = Path(os.path.relpath(figure_dir, output.parent))
     errors_by = [c for c in rep.configs if rep.cases(c, "model error")]
-    lines = _header(argv, wall, n) + ["## Targets of issue 7", ""] + rep.summary() + [
-        "## Nominal plant: the paper's Section 4 beside ours", "",
-        "The paper's columns are its Figures 5 and 6 (an experimental rig, its own gains); t is "
-        "the time of the paper's steady-state statement (adaptive: < 1 um from t).", ""] \
+    lead = Config("adaptive", "default", "gauss-seidel", "realistic")
+    estimates = [(t, p) for t, p in figs if p.name == "estimates.png"]
+    lines = _header(argv, wall, n) + [
+        "## Issue 12's targets with realistic sensors, in every master", "",
+        "The adaptive controller at its defaults (nothing set for the master), the plant with "
+        "the realistic sensor set (fmu_plant.sensors: encoder 0.1 um with 0.05 um noise, "
+        "velocity from the encoder, 40 kPa pressure noise; seed 1: tests/test_control_targets.py "
+        "takes the worst of three seeds). Step: the worst of step-up and step-down; drive std: "
+        "the standard deviation of v over the last second at rest (before the load step); "
+        "model errors: the 48 cases below, inside 1 um by 2.5 s, no limit cycle, drive std "
+        f"<= {fmt_mv(DRIVE_STD_MAX)} mV.", ""] + rep.targets("realistic") + [
+        "### Beside the PID and backstepping, same sensors, same masters", ""] \
+        + rep.against_pid("realistic") + [
+        "## The same with ideal sensors", ""] + rep.targets("ideal") + rep.against_pid("ideal")
+    lines += ["## The estimates over time", ""] + [
+        f"![{t}]({(rel / p.name).as_posix()})" + "\n" for t, p in estimates] + estimates_text(rep)
+    lines += ["## Nominal plant: the paper's Section 4 beside ours", "",
+              "Ideal sensors, Gauss-Seidel. The paper's columns are its Figures 5 and 6 (an "
+              "experimental rig, its own gains); t is the time of the paper's steady-state "
+              "statement (adaptive: < 1 um from t).", ""] \
         + rep.nominal() + ["## Model error", ""] + rep.model_summary()
     for c in errors_by:
         body = [f"### {c.label}", ""] + rep.model_cases(c)
-        lines += body if c == Config("adaptive", "default") else (
+        lines += body if c == lead else (
             ["<details><summary>" + c.label + ": every case</summary>", ""] + body[2:]
             + ["</details>", ""])
     lines += ["## Rolling load (load-step: 0.5 mm step, 200 kN at 2.5 s)", ""] + rep.load()
-    if not has_delay:
-        lines += ["The controller FMU has no sample_delay parameter: no Jacobi case.", ""]
     lines += ["## Figures", ""] + [f"![{title}]({(rel / p.name).as_posix()})" + "\n"
-                                    for title, p in figs]
+                                    for title, p in figs if p.name != "estimates.png"]
     lines += ["## Where the paper's numbers could not be reproduced, and why", ""] \
         + account(rep, nominal_values(fmu_dir / f"{builder.PLANT}.fmu", ctrl)) + _method()
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,6 @@
 """The cases of the control-performance report (``agc-cosim report``): what is run, how each
-run is measured against issue 7's targets, and the runs themselves (in worker processes).
+run is measured against issue 12's targets (issue 7's for the paper's comparison), and the runs
+themselves (in worker processes).
 
 The measures are :mod:`orchestrator.metrics`' (one definition for ``run``, ``report`` and
 ``sweep``); the Markdown, the figures and the account are :mod:`orchestrator.report`'s.
@@ -23,11 +24,15 @@ from orchestrator.cli import gain_set
 from orchestrator.fmi import CosimError
 
 TOL = metrics.TOLERANCE            # |e| < 1 um: settled
-SETTLE_BY = {"step-up": 2.0, "step-down": 2.2}   # nominal targets (paper Section 4)
-PEAK_MAX = 0.02e-3                 # nominal peak |e|, m
+SETTLE_BY = {"step-up": 2.0, "step-down": 2.2}   # the paper's settle times (Section 4)
+#: issue 12's targets (every master, ideal and realistic sensors, 1 ms)
+PEAK_MAX = 2e-6                    # step peak |e|, m
+SETTLED_FROM = 1.0                 # |e| < 1 um from, s
+DRIVE_STD_MAX = 10e-3              # V, standard deviation of v at rest (last second)
 MODEL_SETTLE_BY = 2.5              # model-error target, s
-LOAD_PEAK, LOAD_RECOVERY = 50e-6, 0.5
-CHATTER_MAX = 5e-3                 # V RMS of v minus its 20 ms moving average
+LOAD_PEAK, LOAD_RECOVERY = 36e-6, 0.1
+SINE_RMS_MAX = 1e-6                # RMS |e| after the first second of the 2 Hz sine
+CHATTER_MAX = 5e-3                 # V RMS of v minus its 20 ms moving average (reported)
 # the measures themselves are orchestrator.metrics': one definition for run, report and sweep
 chatter_rms, limit_cycle = metrics.chatter_rms, metrics.limit_cycle
 CHATTER_WINDOW, CHATTER_SPAN = metrics.CHATTER_WINDOW, metrics.CHATTER_SPAN
@@ -43,30 +48,33 @@ GROUPS = {"friction": (("sigma0", "sigma1", "sigma2", "F_c", "F_s"), (1.3, 0.7))
           "slopes": (("m_r", "m_l"), (0.8, 1.2)),
           "beta_e": (("beta_e",), (1.2, 0.8))}
 RECORD = ("plant.x", "controller.x_d", "controller.v")
-EXTRA = {"adaptive": ("controller.beta_hat", "controller.z_hat")}
+ESTIMATES = ("theta1_hat", "theta2_hat", "theta3_hat", "theta4_hat", "F_load_hat", "z_hat",
+             "beta_hat", "u_delivered")
+EXTRA = {"adaptive": tuple(f"controller.{n}" for n in ESTIMATES)}
+#: the report's masters: (the project master's coupling, order of the components)
+MASTERS = {"gauss-seidel": ("gauss-seidel", None),
+           "plant-first": ("gauss-seidel", ["plant", "controller"]),
+           "jacobi": ("jacobi", None)}
+MASTER_NAMES = {"gauss-seidel": "Gauss-Seidel, controller first",
+                "plant-first": "Gauss-Seidel, plant first",
+                "jacobi": "Jacobi (libcosim, ecos)"}
 
 
 @dataclass(frozen=True)
 class Config:
     controller: str
     gains: str
-    coupling: str = "gauss-seidel"
-    sample_delay: float | None = None   # adaptive only; None: 1 in Jacobi (as cli.loop_system)
-
-    @property
-    def delay(self) -> float | None:
-        if self.controller != "adaptive" or self.coupling != "jacobi":
-            return None
-        return 1.0 if self.sample_delay is None else self.sample_delay
+    coupling: str = "gauss-seidel"      # a key of MASTERS
+    sensors: str = "ideal"              # a set of fmu_plant.sensors.SENSOR_SETS
 
     @property
     def label(self) -> str:
         same = self.gains != "default" and gain_set(self.controller, self.gains) == gain_set(
             self.controller, "default")
         text = f"{self.controller} / {self.gains}" + (" (= default)" if same else "")
-        if self.coupling == "jacobi":
-            text += " / jacobi" + ("" if self.delay is None else f", sample_delay {self.delay:g}")
-        return text
+        if self.coupling != "gauss-seidel":
+            text += f" / {self.coupling}"
+        return text + (" / realistic sensors" if self.sensors != "ideal" else "")
 
 
 @dataclass(frozen=True)
@@ -95,47 +103,79 @@ def model_errors(quick: bool) -> list[tuple]:
     return [single[1], corners[-1]] if quick else single + corners
 
 
-def plan(quick: bool, has_delay: bool) -> list[tuple[Config, Case]]:
+def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
+    """Issue 12's cases in every master with realistic and ideal sensors, the model errors
+    (adaptive in every master with realistic sensors, the PID beside it in one), the paper's
+    gain sets (ideal sensors, Gauss-Seidel) and a minute of steps for the estimates' figure."""
     nominal = [Case("step-up"), Case("step-down")]
+    issue = nominal + [Case("load-step"), Case("sine")]
     errors = [Case(s, f) for f in model_errors(quick) for s in ("step-up", "step-down")]
     if quick:
-        return ([(Config(c, "default"), k) for c in builder.CONTROLLERS for k in nominal[:1]]
-                + [(Config("adaptive", "default"), k) for k in nominal[1:] + errors[:1]
-                   + [Case("load-step")]]
-                + ([(Config("adaptive", "default", "jacobi"), nominal[0])] if has_delay else []))
-    configs = [Config("adaptive", g) for g in ("default", "paper_structure", "paper")] + [
-        Config("backstepping", g) for g in ("default", "paper")] + [
-        Config("pid", g) for g in ("default", "paper")]
-    runs = [(c, k) for c in configs for k in nominal + [Case("load-step")] + errors]
-    jacobi = [Config(c, "default", "jacobi") for c in builder.CONTROLLERS]
-    if has_delay:  # and the evidence that the delay must be compensated
-        runs += [(c, k) for c in jacobi for k in nominal + [Case("load-step")]
-                 + (errors if c.controller == "adaptive" else [])]
-        runs.append((Config("adaptive", "default", "jacobi", 0.0), nominal[0]))
+        return ([(Config(c, "default", sensors="realistic"), k) for c in builder.CONTROLLERS
+                 for k in nominal[:1]]
+                + [(Config("adaptive", "default", "jacobi", "realistic"), k)
+                   for k in issue + errors[:1]]
+                + [(Config("adaptive", "default"), k) for k in nominal[:1] + [Case("load-step")]])
+    runs = []
+    for coupling in MASTERS:
+        runs += [(Config(c, "default", coupling, "realistic"), k) for c in builder.CONTROLLERS
+                 for k in issue]
+        runs += [(Config("adaptive", "default", coupling, "realistic"), k) for k in errors]
+        runs += [(Config(c, "default", coupling), k) for c in builder.CONTROLLERS
+                 for k in issue if c == "adaptive" or coupling == "gauss-seidel"]
+    runs += [(Config("pid", "default", "gauss-seidel", "realistic"), k) for k in errors]
+    configs = [Config("adaptive", g) for g in ("full_state", "paper_structure", "paper")] + [
+        Config("backstepping", "paper"), Config("pid", "paper")]
+    runs += [(c, k) for c in configs for k in nominal + [Case("load-step")]]
+    runs += [(Config("adaptive", "full_state", "gauss-seidel", "realistic"), k)
+             for k in nominal + [Case("load-step")]]
+    runs += [(Config("adaptive", "full_state", "jacobi"), nominal[0])]
+    runs += [(Config("adaptive", "default", "jacobi", "realistic"), Case("steps-60s")),
+             (Config("adaptive", "default", "jacobi", "realistic"),
+              Case("steps-60s", (("break points", 0.7),)))]
     return runs
 
 
 # ---- measures -----------------------------------------------------------------------------
+def limit_cycle_under_noise(t, e, v) -> bool:
+    """:func:`metrics.limit_cycle` over the last LC_WINDOW s with the noise's own swing taken
+    out of the v threshold: white noise of deviation sigma swings by about 6.5 sigma over 500
+    samples, which is no cycle (36 mV at the realistic sensors' 5.5 mV)."""
+    t, e, v = (np.asarray(a, float) for a in (t, e, v))
+    keep = t >= t[-1] - LC_WINDOW
+    return metrics.limit_cycle(t, e, v, t[-1] - LC_WINDOW,
+                               v_pp=LC_V_PP + 6.5 * float(np.std(v[keep])))["cycle"]
+
+
 def run_metrics(t, x, x_d, v, t_load=None) -> dict:
-    """:func:`metrics.closed_loop` plus |e| at 2.2 and 2.5 s and chattering after the load."""
+    """:func:`metrics.closed_loop` plus |e| at 2.2 and 2.5 s, the drive's standard deviation
+    over the last second at rest, the RMS of e after the first second, chattering after the
+    load; the limit cycle judged with :func:`limit_cycle_under_noise`."""
     t, x, x_d, v = (np.asarray(a, float) for a in (t, x, x_d, v))
     m = metrics.closed_loop(t, x, x_d, v, t_load)
     e = x - x_d
     m["abs_e_at_2.2s_m"], m["abs_e_at_2.5s_m"] = metrics.abs_at(t, e, 2.2), metrics.abs_at(t, e, 2.5)
+    t_rest = t_load if t_load is not None else t[-1] + 1e-9
+    m["drive_std_V"] = float(np.std(v[(t >= t_rest - 1.0) & (t < t_rest)]))
+    m["rms_e_after_1s_m"] = float(np.sqrt(np.mean(e[t >= 1.0] ** 2)))
+    m["limit_cycle"] = limit_cycle_under_noise(t, e, v)
     if t_load is not None:
         m["load_chatter_rms_V"] = chatter_rms(t, v, t_load + LOAD_RECOVERY)
     return m
 
 
 def passes(kind: str, scenario: str, m: dict) -> bool:
-    """Issue 7's target for a run of ``kind`` (nominal, model error, load)."""
+    """Issue 12's target for a run of ``kind`` (nominal, model error, load, sine)."""
     if kind == "load":
-        return (m["load_peak_abs_e_m"] < LOAD_PEAK and m["load_recovery_s"] <= LOAD_RECOVERY
+        return (m["load_peak_abs_e_m"] <= LOAD_PEAK and m["load_recovery_s"] <= LOAD_RECOVERY
                 and not m["limit_cycle"])
     if kind == "model error":
-        return m["settle_time_s"] <= MODEL_SETTLE_BY and not m["limit_cycle"]
-    return (m["peak_abs_e_m"] <= PEAK_MAX and m["settle_time_s"] <= SETTLE_BY[scenario]
-            and m["chatter_rms_V"] < CHATTER_MAX and not m["limit_cycle"])
+        return (m["settle_time_s"] <= MODEL_SETTLE_BY and not m["limit_cycle"]
+                and m["drive_std_V"] <= DRIVE_STD_MAX)
+    if kind == "sine":
+        return m["rms_e_after_1s_m"] <= SINE_RMS_MAX
+    return (m["peak_abs_e_m"] <= PEAK_MAX and m["settle_time_s"] <= SETTLED_FROM
+            and m["drive_std_V"] <= DRIVE_STD_MAX and not m["limit_cycle"])
 
 
 # ---- running ------------------------------------------------------------------------------
@@ -144,11 +184,12 @@ def execute(config: Config, case: Case, fmu_dir: Path, nominal: dict, csv_dir=No
     from orchestrator import cli, scenario as scenarios
 
     scenario = scenarios.load(case.scenario)
-    sets = {"plant": case.plant(nominal),
-            "controller": {} if config.delay is None else {"sample_delay": config.delay}}
+    sets = {"plant": case.plant(nominal)}
+    coupling, order = MASTERS[config.coupling]
     try:
-        system = cli.loop_system(fmu_dir, config.controller, sets, config.gains, config.coupling)
-        result = scenario.run(system, coupling=config.coupling, progress=False,
+        system = cli.loop_system(fmu_dir, config.controller, sets, config.gains, coupling,
+                                 config.sensors)
+        result = scenario.run(system, coupling=coupling, order=order, progress=False,
                               record=RECORD + EXTRA.get(config.controller, ()))
     except CosimError as error:
         return {"error": str(error).splitlines()[0]}
@@ -169,7 +210,7 @@ def run_all(runs, fmu_dir: Path, csv_dir=None, jobs: int = 1) -> dict:
     nominal = nominal_values(fmu_dir / f"{builder.PLANT}.fmu",
                              fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu")
     key = {(c, k): (c.controller, tuple(sorted(gain_set(c.controller, c.gains).items())),
-                    c.coupling, c.delay, k) for c, k in runs}
+                    c.coupling, c.sensors, k) for c, k in runs}
     unique = list(dict.fromkeys(key[r] for r in runs))
     first = {u: next(r for r in runs if key[r] == u) for u in unique}
     work = [(*first[u], fmu_dir, nominal, csv_dir) for u in unique]

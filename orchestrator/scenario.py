@@ -7,7 +7,11 @@ A scenario file holds::
      "start_values": {"plant": {"x_start": 0.0005}},          # per instance, before init
      "inputs": {"controller.x_ref": 0.0005},                  # input values before init
      "events": [{"time": 0.0, "variable": "controller.x_ref", "value": 0.0}],
-     "sensors": "realistic"}                                  # optional, default ideal
+     "sensors": "realistic",                                  # optional, default ideal
+     "sines": [{"variable": "controller.x_ref", "amplitude": 2e-4, "frequency": 2.0}]}
+
+``sines`` (optional) drive an input with ``amplitude sin(2 pi frequency t)`` [SI, Hz], set
+before every step (System.run's ``input_functions``), instead of events.
 
 Input values apply before initialisation (the controller's prefilter starts at rest on them);
 an event at ``t`` applies before the doStep that starts at ``t``, so a step at ``t = 0`` is
@@ -24,7 +28,8 @@ from orchestrator.fmi import CosimError, check_finite, close_matches
 from orchestrator.system import System, require_component, split_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors"}
+KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors",
+        "sines"}
 
 
 @dataclass
@@ -46,6 +51,7 @@ class Scenario:
     inputs: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
     sensors: str | None = None     # a set of fmu_plant.sensors.SENSOR_SETS; None: ideal
+    sines: dict = field(default_factory=dict)     # {variable: (amplitude, frequency [Hz])}
 
     @classmethod
     def from_dict(cls, name: str, data: dict) -> "Scenario":
@@ -67,7 +73,11 @@ class Scenario:
                            inputs={str(k): check_finite(f"scenario {name}: {k}", v)
                                    for k, v in data.get("inputs", {}).items()},
                            events=sorted(events, key=lambda e: e.time),
-                           sensors=data.get("sensors"))
+                           sensors=data.get("sensors"),
+                           sines={str(w["variable"]): (
+                               check_finite(f"scenario {name}: amplitude", w["amplitude"]),
+                               check_finite(f"scenario {name}: frequency", w["frequency"]))
+                               for w in data.get("sines", [])})
         except (KeyError, TypeError, AttributeError) as error:
             raise CosimError(f"scenario {name}: malformed ({error!r})") from error
         for qualified in list(scenario.inputs) + [e.variable for e in scenario.events]:
@@ -85,6 +95,9 @@ class Scenario:
         import numpy as np
 
         t = np.asarray(t, dtype=float)
+        if variable in self.sines:
+            amplitude, frequency = self.sines[variable]
+            return amplitude * np.sin(2.0 * np.pi * frequency * t)
         out = np.full(t.shape, self.inputs.get(variable, math.nan))
         for event in self.events:
             if event.variable == variable:
@@ -106,11 +119,18 @@ class Scenario:
             for variable, value in values.items():  # values set on the system win
                 system.components[instance].start_values.setdefault(variable, value)
         meta = dict(scenario=self.name, **options.pop("meta", {}))
+        if self.sines:
+            options.setdefault("input_functions", {}).update(
+                {variable: _sine(a, f) for variable, (a, f) in self.sines.items()})
         return system.run(stop_time if stop_time is not None else self.stop_time,
                           step_size if step_size is not None else self.step_size,
                           inputs=self.inputs,
                           events=[(e.time, e.variable, e.value) for e in self.events],
                           meta=meta, **options)
+
+
+def _sine(amplitude: float, frequency: float):
+    return lambda t: amplitude * math.sin(2.0 * math.pi * frequency * t)
 
 
 def scenario_names() -> list[str]:

@@ -8,9 +8,10 @@ Timing and coupling convention (``h`` the communication step, ``t_k = t_0 + k*h`
 * Start values (including input start values, e.g. a scenario's initial ``x_ref``) are set
   right after instantiation, before initialisation, so a component initialises on them.
 * Initialisation: every component enters initialization mode; they leave it in the reverse
-  coupling order (the plant, then the controller), each after its connected inputs were set
-  from its sources' outputs (initialised sources give their initial outputs). So the controller
-  starts from the plant's measured initial state.
+  order they were added (the plant, then the controller), whatever the coupling order, each
+  after its connected inputs were set from its sources' outputs (initialised sources give their
+  initial outputs). So the controller starts from the plant's measured initial state, also
+  when the plant steps first.
 * Row 0 of the recording is ``t_0`` after initialisation.
 * Step ``k`` (from ``t_k`` to ``t_k+1``): first the events at ``t_k`` apply (an event at ``t``
   acts before the doStep that starts at ``t``: a step "at t = 0" gives ``x_ref(0-)`` at
@@ -284,7 +285,7 @@ class _Plan:
                 if inst == name:
                     fmu.set(var, value)
             fmu.setup(t0, stop_time)
-        for name in reversed(self.order):
+        for name in reversed(list(self.system.components)):
             fmu = self.fmus[name]
             for source, target in self.system.connections:
                 t_inst, t_var = split_name(target)

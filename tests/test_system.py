@@ -61,6 +61,9 @@ def test_initial_state_and_initialisation_order(loop):
     assert r.time[0] == 0.0 and r["plant.x"][0] == 1e-4
     assert r["controller.x_d"][0] == 3e-4        # input start values apply before initialisation
     assert r["controller.e"][0] == pytest.approx(1e-4 - 3e-4)  # controller saw the plant's x(0)
+    # the plant stepped first: the controller is still initialised from the plant's x(0)
+    r = run(loop, inputs={"controller.x_ref": 3e-4}, events=[], order=["plant", "controller"])
+    assert r["controller.e"][0] == pytest.approx(1e-4 - 3e-4)
 
 
 def test_event_applies_before_the_step_that_starts_at_its_time(loop):
