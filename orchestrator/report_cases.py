@@ -31,6 +31,7 @@ SETTLED_FROM = 1.0                 # |e| < 1 um from, s
 DRIVE_STD_MAX = 10e-3              # V, standard deviation of v at rest (last second)
 MODEL_SETTLE_BY = 2.5              # model-error target, s
 LOAD_PEAK, LOAD_RECOVERY = 36e-6, 0.1
+LOAD_CHATTER_AFTER = 0.5           # s after the load: chattering measured from then on
 SINE_RMS_MAX = 1e-6                # RMS |e| after the first second of the 2 Hz sine
 CHATTER_MAX = 5e-3                 # V RMS of v minus its 20 ms moving average (reported)
 # the measures themselves are orchestrator.metrics': one definition for run, report and sweep
@@ -137,14 +138,19 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
 
 
 # ---- measures -----------------------------------------------------------------------------
+#: samples of the moving average that takes sensor noise out of v before the limit-cycle test
+LC_SMOOTHING = 5
+
+
 def limit_cycle_under_noise(t, e, v) -> bool:
-    """:func:`metrics.limit_cycle` over the last LC_WINDOW s with the noise's own swing taken
-    out of the v threshold: white noise of deviation sigma swings by about 6.5 sigma over 500
-    samples, which is no cycle (36 mV at the realistic sensors' 5.5 mV)."""
+    """:func:`metrics.limit_cycle` over the last LC_WINDOW s on v averaged over LC_SMOOTHING
+    samples: white noise of deviation sigma swings by about 6.5 sigma over 500 samples (36 mV
+    at the realistic sensors' 5.5 mV), its 5-sample average by about 2.9 sigma, while a relay or
+    a cycle below 100 Hz (a 1 ms loop cannot hold a faster one) keeps its swing."""
     t, e, v = (np.asarray(a, float) for a in (t, e, v))
-    keep = t >= t[-1] - LC_WINDOW
-    return metrics.limit_cycle(t, e, v, t[-1] - LC_WINDOW,
-                               v_pp=LC_V_PP + 6.5 * float(np.std(v[keep])))["cycle"]
+    n = LC_SMOOTHING
+    smooth = np.convolve(v, np.ones(n) / n, mode="valid")
+    return metrics.limit_cycle(t[n - 1:], e[n - 1:], smooth, t[-1] - LC_WINDOW)["cycle"]
 
 
 def run_metrics(t, x, x_d, v, t_load=None) -> dict:
@@ -160,7 +166,7 @@ def run_metrics(t, x, x_d, v, t_load=None) -> dict:
     m["rms_e_after_1s_m"] = float(np.sqrt(np.mean(e[t >= 1.0] ** 2)))
     m["limit_cycle"] = limit_cycle_under_noise(t, e, v)
     if t_load is not None:
-        m["load_chatter_rms_V"] = chatter_rms(t, v, t_load + LOAD_RECOVERY)
+        m["load_chatter_rms_V"] = chatter_rms(t, v, t_load + LOAD_CHATTER_AFTER)
     return m
 
 

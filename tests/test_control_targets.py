@@ -9,10 +9,10 @@ the coupling: the controller runs at its defaults everywhere. The FMUs are then 
 same trajectories in the project's master (bit for bit), so every target holds for them too.
 
 Measures: "drive std at rest" is the standard deviation of ``v`` over the last second before
-the load step or the end; "no limit cycle": ``|e|`` leaves 1 um at most once over the last
-0.5 s and ``v`` does not swing by more than 50 mV (orchestrator.metrics.limit_cycle's
-thresholds, with the noise's own swing taken out: its peak-to-peak over 500 samples is about
-6.5 sigma, 36 mV at 5.5 mV).
+the load step or the end; "no limit cycle" is the report's
+(:func:`orchestrator.report_cases.limit_cycle_under_noise`: ``|e|`` leaves 1 um at most once
+over the last 0.5 s and ``v``, averaged over 5 samples to take out the sensor noise, does not
+swing by more than 50 mV with sustained sign changes).
 """
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ from fmu_controller import adaptive, pid
 from fmu_plant import physics, sensors
 from orchestrator import metrics
 from orchestrator.direct import COUPLINGS, simulate
+from orchestrator.report_cases import limit_cycle_under_noise
 
 PLANT = physics.DEFAULTS
 STEP = 0.5e-3              # m
@@ -70,19 +71,10 @@ def measures(r, t_load=None):
     out = dict(peak=metrics.peak_abs(e[before]), settled=metrics.settle_time(t[before],
                                                                             e[before], TOL),
                drive_std=float(np.std(v[rest])),
-               cycle=limit_cycle(t, e, v))
+               cycle=limit_cycle_under_noise(t, e, v))
     if t_load is not None:
         out["load_peak"], out["load_back"] = metrics.load_response(t, e, t_load, TOL)
     return out
-
-
-def limit_cycle(t, e, v):
-    """The definition of orchestrator.metrics with the noise's swing taken out (docstring)."""
-    keep = t >= t[-1] - metrics.LC_WINDOW
-    noise_pp = 6.5 * float(np.std(v[keep]))
-    found = metrics.limit_cycle(t, e, v, t[-1] - metrics.LC_WINDOW,
-                                v_pp=metrics.LC_V_PP + noise_pp)
-    return found["cycle"]
 
 
 def worst(law, scenario, coupling, sensor_set, key, dt=1e-3, plant=()):

@@ -1,5 +1,5 @@
 """The cases of the control-performance report (orchestrator/report_cases.py), without FMUs:
-configurations and their labels, the plan, the targets of issue 7, the measures on constructed
+configurations and their labels, the plan, the targets of issue 12, the measures on constructed
 signals and the number formats. The report itself (through the FMUs) is tests/test_report.py.
 """
 from __future__ import annotations
@@ -44,28 +44,11 @@ def test_model_errors_singles_then_corners_and_the_quick_subset():
 
 
 # ---- configurations and cases -----------------------------------------------------------------
-def test_config_delay_only_for_the_adaptive_controller_in_jacobi():
-    assert rc.Config("adaptive", "default").delay is None
-    assert rc.Config("adaptive", "default", "jacobi").delay == 1.0       # as cli.loop_system
-    assert rc.Config("adaptive", "default", "jacobi", 0.0).delay == 0.0  # given: kept, even 0
-    assert rc.Config("adaptive", "paper", "jacobi", 2.0).delay == 2.0
-    # Gauss-Seidel has no delay to compensate: a given value is not used
-    assert rc.Config("adaptive", "default", "gauss-seidel", 1.0).delay is None
-    for controller in ("backstepping", "pid"):
-        assert rc.Config(controller, "default").delay is None
-        assert rc.Config(controller, "default", "jacobi").delay is None
-        assert rc.Config(controller, "default", "jacobi", 1.0).delay is None
-
-
 def test_config_labels():
     assert rc.Config("adaptive", "default").label == "adaptive / default"
-    assert rc.Config("adaptive", "default", "jacobi").label == \
-        "adaptive / default / jacobi, sample_delay 1"
-    assert rc.Config("adaptive", "default", "jacobi", 0.0).label == \
-        "adaptive / default / jacobi, sample_delay 0"
-    assert rc.Config("adaptive", "default", "jacobi", 0.5).label.endswith("sample_delay 0.5")
-    assert rc.Config("pid", "default", "jacobi").label == "pid / default / jacobi"
-    # a named gain set equal to the default one says so; the default itself never does
+    assert rc.Config("adaptive", "default", "jacobi").label == "adaptive / default / jacobi"
+    assert rc.Config("pid", "default", "plant-first", "realistic").label == \
+        "pid / default / plant-first / realistic sensors"
     marked = 0
     for controller in CONTROLLERS:
         for gains in ("default", "paper"):
@@ -111,39 +94,39 @@ def test_slug_is_a_safe_unique_file_name():
 
 # ---- the plan ---------------------------------------------------------------------------------
 def test_quick_plan_has_the_nominal_run_of_every_controller():
-    runs = rc.plan(quick=True, has_delay=True)
+    runs = rc.plan(quick=True)
     for controller in CONTROLLERS:
-        assert (rc.Config(controller, "default"), rc.Case("step-up")) in runs, controller
-    assert (rc.Config("adaptive", "default"), rc.Case("step-down")) in runs
-    assert (rc.Config("adaptive", "default"), rc.Case("load-step")) in runs
-    assert (rc.Config("adaptive", "default", "jacobi"), rc.Case("step-up")) in runs
+        assert (rc.Config(controller, "default", sensors="realistic"), rc.Case("step-up")) in runs
+    jacobi = rc.Config("adaptive", "default", "jacobi", "realistic")
+    for scenario in ("step-down", "load-step", "sine"):
+        assert (jacobi, rc.Case(scenario)) in runs
     errors = [k for _, k in runs if k.factors]
     assert errors and all(f in rc.model_errors(quick=True) for f in (k.factors for k in errors))
     assert len(set(runs)) == len(runs)
-    without = rc.plan(quick=True, has_delay=False)
-    assert without == [r for r in runs if r[0].coupling != "jacobi"]
 
 
-def test_full_plan_runs_every_case_for_every_configuration():
-    runs = rc.plan(quick=False, has_delay=True)
-    errors = rc.model_errors(quick=False)
-    configs = [rc.Config("adaptive", g) for g in ("default", "paper_structure", "paper")] + [
-        rc.Config(c, g) for c in ("backstepping", "pid") for g in ("default", "paper")]
-    cases = ([rc.Case("step-up"), rc.Case("step-down"), rc.Case("load-step")]
-             + [rc.Case(s, f) for f in errors for s in ("step-up", "step-down")])
-    for config in configs:
-        assert all((config, case) in runs for case in cases), config.label
-    jacobi = [c for c, _ in runs if c.coupling == "jacobi"]
-    assert {c.controller for c in jacobi} == set(CONTROLLERS)
-    assert len(runs) == len(set(runs)) == (len(configs) * len(cases) + len(cases)
-                                           + 2 * 3 + 1)
-    assert (rc.Config("adaptive", "default", "jacobi", 0.0), rc.Case("step-up")) in runs
-    assert not any(c.coupling == "jacobi" for c, _ in rc.plan(quick=False, has_delay=False))
+def test_full_plan_has_issue_12s_cases_in_every_master():
+    runs = rc.plan(quick=False)
+    errors = [rc.Case(s, f) for f in rc.model_errors(quick=False) for s in ("step-up", "step-down")]
+    issue = [rc.Case(s) for s in ("step-up", "step-down", "load-step", "sine")]
+    for coupling in rc.MASTERS:
+        for controller in CONTROLLERS:
+            c = rc.Config(controller, "default", coupling, "realistic")
+            assert all((c, k) in runs for k in issue), c.label
+        adaptive = rc.Config("adaptive", "default", coupling, "realistic")
+        assert all((adaptive, k) in runs for k in errors), coupling
+        assert all((rc.Config("adaptive", "default", coupling), k) in runs for k in issue)
+    pid = rc.Config("pid", "default", "gauss-seidel", "realistic")
+    assert all((pid, k) in runs for k in errors)
+    for gains in ("full_state", "paper_structure", "paper"):
+        assert (rc.Config("adaptive", gains), rc.Case("step-up")) in runs
+    assert any(k.scenario == "steps-60s" for _, k in runs)
+    assert len(runs) == len(set(runs))
 
 
 # ---- the targets ------------------------------------------------------------------------------
 def nominal_metrics(**changes):
-    m = {"peak_abs_e_m": 10e-6, "settle_time_s": 1.5, "chatter_rms_V": 1e-3,
+    m = {"peak_abs_e_m": 1e-6, "settle_time_s": 0.5, "drive_std_V": 5e-3,
          "limit_cycle": False}
     return {**m, **changes}
 
@@ -156,44 +139,42 @@ def below(x):
     return float(np.nextafter(x, -math.inf))
 
 
-@pytest.mark.parametrize("scenario, settle_by", [("step-up", 2.0), ("step-down", 2.2)])
-def test_nominal_target_bounds(scenario, settle_by):
+@pytest.mark.parametrize("scenario", ["step-up", "step-down"])
+def test_step_target_bounds(scenario):
     assert rc.passes("nominal", scenario, nominal_metrics())
-    assert rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=20e-6))      # <= 20 um
-    assert not rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=above(20e-6)))
-    assert rc.passes("nominal", scenario, nominal_metrics(settle_time_s=settle_by))
-    assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=above(settle_by)))
+    assert rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=2e-6))      # <= 2 um
+    assert not rc.passes("nominal", scenario, nominal_metrics(peak_abs_e_m=above(2e-6)))
+    assert rc.passes("nominal", scenario, nominal_metrics(settle_time_s=1.0))      # from 1 s
+    assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=above(1.0)))
     assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=math.inf))
     assert not rc.passes("nominal", scenario, nominal_metrics(settle_time_s=math.nan))
-    assert rc.passes("nominal", scenario, nominal_metrics(chatter_rms_V=below(5e-3)))  # < 5 mV
-    assert not rc.passes("nominal", scenario, nominal_metrics(chatter_rms_V=5e-3))
+    assert rc.passes("nominal", scenario, nominal_metrics(drive_std_V=10e-3))      # <= 10 mV
+    assert not rc.passes("nominal", scenario, nominal_metrics(drive_std_V=above(10e-3)))
     assert not rc.passes("nominal", scenario, nominal_metrics(limit_cycle=True))
 
 
-def test_step_down_is_allowed_longer_than_step_up():
-    m = nominal_metrics(settle_time_s=2.1)
-    assert rc.passes("nominal", "step-down", m) and not rc.passes("nominal", "step-up", m)
-
-
 def test_model_error_target_bounds():
-    m = dict(nominal_metrics(), peak_abs_e_m=1e-3, chatter_rms_V=1.0)  # neither is a target
+    m = dict(nominal_metrics(), peak_abs_e_m=1e-3)  # the peak is not a target
     assert rc.passes("model error", "step-up", dict(m, settle_time_s=2.5))
     assert rc.passes("model error", "step-down", dict(m, settle_time_s=2.5))
     assert not rc.passes("model error", "step-up", dict(m, settle_time_s=above(2.5)))
     assert not rc.passes("model error", "step-up", dict(m, settle_time_s=math.inf))
     assert not rc.passes("model error", "step-up", dict(m, settle_time_s=1.0, limit_cycle=True))
+    assert not rc.passes("model error", "step-up", dict(m, drive_std_V=above(10e-3)))
 
 
-def test_load_target_bounds():
-    m = {"load_peak_abs_e_m": 30e-6, "load_recovery_s": 0.2, "limit_cycle": False,
+def test_load_and_sine_target_bounds():
+    m = {"load_peak_abs_e_m": 30e-6, "load_recovery_s": 0.07, "limit_cycle": False,
          "peak_abs_e_m": 1e-3, "settle_time_s": math.inf}  # the step is not the load target
     assert rc.passes("load", "load-step", m)
-    assert rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=below(50e-6)))  # < 50 um
-    assert not rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=50e-6))
-    assert rc.passes("load", "load-step", dict(m, load_recovery_s=0.5))             # <= 0.5 s
-    assert not rc.passes("load", "load-step", dict(m, load_recovery_s=above(0.5)))
+    assert rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=36e-6))        # <= 36 um
+    assert not rc.passes("load", "load-step", dict(m, load_peak_abs_e_m=above(36e-6)))
+    assert rc.passes("load", "load-step", dict(m, load_recovery_s=0.1))            # <= 0.1 s
+    assert not rc.passes("load", "load-step", dict(m, load_recovery_s=above(0.1)))
     assert not rc.passes("load", "load-step", dict(m, load_recovery_s=math.inf))
     assert not rc.passes("load", "load-step", dict(m, limit_cycle=True))
+    assert rc.passes("sine", "sine", {"rms_e_after_1s_m": 1e-6})
+    assert not rc.passes("sine", "sine", {"rms_e_after_1s_m": above(1e-6)})
 
 
 # ---- the measures on constructed signals ------------------------------------------------------
@@ -219,7 +200,10 @@ def test_run_metrics_of_an_exponential_error(dt):
     assert m["limit_cycle"] is False
     assert m["iae_m_s"] == pytest.approx(a * tau * (1 - math.exp(-3.0 / tau)), rel=1e-4)
     assert "load_peak_abs_e_m" not in m and "load_chatter_rms_V" not in m
-    assert rc.passes("nominal", "step-up", m) == (m["settle_time_s"] <= 2.0 and a <= 20e-6)
+    assert m["drive_std_V"] == pytest.approx(0.0, abs=1e-12)
+    assert m["rms_e_after_1s_m"] == pytest.approx(
+        a * math.sqrt(tau / 4.0 * (math.exp(-2.0 / tau) - math.exp(-6.0 / tau))), rel=0.02)
+    assert rc.passes("nominal", "step-up", m) == (m["settle_time_s"] <= 1.0 and a <= 2e-6)
     assert rc.passes("model error", "step-up", m)
 
 
@@ -243,9 +227,20 @@ def test_run_metrics_with_a_load_step():
     # command constant before the load (chatter) and after the recovery (load chatter)
     assert m["chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
     assert m["load_chatter_rms_V"] == pytest.approx(0.0, abs=1e-12)
-    assert rc.passes("load", "load-step", m)
+    assert rc.passes("load", "load-step", dict(m, load_recovery_s=0.1))
     assert not rc.passes("load", "load-step", rc.run_metrics(
-        t, X_D + 2 * e, np.full_like(t, X_D), v, t_load))  # 60 um: beyond 50 um
+        t, X_D + 2 * e, np.full_like(t, X_D), v, t_load))  # 60 um: beyond 36 um
+
+
+def test_noise_is_no_limit_cycle_but_a_relay_is():
+    """White drive noise of 10 mV swings by more than the 50 mV threshold over 500 samples:
+    not a cycle. A +-0.3 V relay at 20 Hz with the error inside 1 um is one."""
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    noise = 0.01 * np.random.default_rng(1).standard_normal(t.size)
+    assert np.ptp(noise[t >= 2.5]) > 0.05
+    assert not rc.limit_cycle_under_noise(t, np.zeros_like(t), noise)
+    relay = 0.3 * np.sign(np.sin(2 * np.pi * 20 * t))
+    assert rc.limit_cycle_under_noise(t, np.zeros_like(t), relay + noise)
 
 
 def test_load_chatter_is_measured_after_the_recovery_window():
@@ -263,25 +258,27 @@ def test_load_chatter_is_measured_after_the_recovery_window():
 
 
 # ---- running, without FMUs --------------------------------------------------------------------
-def test_execute_passes_the_case_and_the_delay_and_reports_a_refusal(monkeypatch, tmp_path):
+def test_execute_passes_the_case_and_the_sensors_and_reports_a_refusal(monkeypatch, tmp_path):
     from orchestrator import cli
 
     seen = {}
 
-    def refuse(fmu_dir, controller, sets, gains, coupling):
-        seen.update(controller=controller, sets=sets, gains=gains, coupling=coupling)
+    def refuse(fmu_dir, controller, sets, gains, coupling, sensors):
+        seen.update(controller=controller, sets=sets, gains=gains, coupling=coupling,
+                    sensors=sensors)
         raise CosimError("plant refused F_c\n[Error] details on the next line")
 
     monkeypatch.setattr(cli, "loop_system", refuse)
     nominal = {f"plant.{n}": 10.0 for names, _ in rc.GROUPS.values() for n in names}
     case = rc.Case("step-up", (("break points", 1.3),))
-    out = rc.execute(rc.Config("adaptive", "paper", "jacobi"), case, tmp_path, nominal)
+    out = rc.execute(rc.Config("adaptive", "paper", "jacobi", "realistic"), case, tmp_path,
+                     nominal)
     assert out == {"error": "plant refused F_c"}
     assert seen == {"controller": "adaptive", "gains": "paper", "coupling": "jacobi",
-                    "sets": {"plant": {"b_r": 13.0, "b_l": 13.0},
-                             "controller": {"sample_delay": 1.0}}}
-    rc.execute(rc.Config("pid", "default", "jacobi"), rc.Case("step-down"), tmp_path, nominal)
-    assert seen["sets"] == {"plant": {}, "controller": {}}
+                    "sensors": "realistic", "sets": {"plant": {"b_r": 13.0, "b_l": 13.0}}}
+    rc.execute(rc.Config("pid", "default", "plant-first"), rc.Case("step-down"), tmp_path,
+               nominal)
+    assert seen["sets"] == {"plant": {}} and seen["coupling"] == "gauss-seidel"
 
 
 def test_run_all_runs_equal_start_values_once(monkeypatch, tmp_path, capsys):
@@ -299,8 +296,8 @@ def test_run_all_runs_equal_start_values_once(monkeypatch, tmp_path, capsys):
     runs = [(rc.Config("pid", "default"), up), (rc.Config("pid", "paper"), up),
             (rc.Config("adaptive", "default"), up),
             (rc.Config("adaptive", "default", "jacobi"), up),
-            (rc.Config("adaptive", "default", "jacobi", 1.0), up),   # the same delay, given
-            (rc.Config("adaptive", "default", "jacobi", 0.0), up)]
+            (rc.Config("adaptive", "default", "jacobi", "ideal"), up),   # the same, given
+            (rc.Config("adaptive", "default", "jacobi", "realistic"), up)]
     pid_same = gain_set("pid", "paper") == gain_set("pid", "default")
     out = rc.run_all(runs, tmp_path)
     assert len(calls) == 4 + (not pid_same)
