@@ -388,7 +388,8 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    f"{fmt_um(PAPER['backstepping']['steady'][1])} um), where "
                    "the command falls into the dead band while the pressure holds against "
                    "static friction.")
-    m, ml = rep.get(Config("adaptive", "default"), up), rep.get(Config("adaptive", "default"), load)
+    m = rep.get(Config("adaptive", "default"), up)
+    ml = rep.get(Config("adaptive", "default", "gauss-seidel", "realistic"), load)
     if m is not None:
         out.append(f"- **Our adaptive numbers are not a confirmation of the paper's.** Its "
                    f"{fmt_um(m['peak_abs_e_m'])} um peak (paper: {fmt_um(PAPER['adaptive']['peak'][0])}"
@@ -420,8 +421,8 @@ def account(rep: Report, nominal: dict) -> list[str]:
         out.append(f"- **The load step has a physical floor.** {F_load / 1e3:g} kN on the oil "
                    f"column ({k_oil:.3g} N/m) is {fmt_um(F_load / k_oil)} um of static compression, "
                    "and the step rings the lightly damped oil-column mode within about one "
-                   "sample, before a sampled controller can act; the adaptive controller peaks at "
-                   f"{fmt_um(ml['load_peak_abs_e_m'])} um, "
+                   "sample, before a sampled controller can act; the adaptive controller "
+                   f"(realistic sensors, Gauss-Seidel) peaks at {fmt_um(ml['load_peak_abs_e_m'])} um, "
                    f"{ml['load_peak_abs_e_m'] * k_oil / F_load:.3g} times that. The paper shows "
                    "no load case.")
     jac = [(c, rep.get(c, up)) for c in rep.configs if c.coupling == "jacobi"]
@@ -561,7 +562,8 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
         + rep.nominal() + ["## Model error", ""] + rep.model_summary()
     for c in errors_by:
         body = [f"### {c.label}", ""] + rep.model_cases(c)
-        lines += body if c == lead else (
+        lines += body if (c.controller, c.gains, c.sensors) == (lead.controller, lead.gains,
+                                                                 lead.sensors) else (
             ["<details><summary>" + c.label + ": every case</summary>", ""] + body[2:]
             + ["</details>", ""])
     lines += ["## Rolling load (load-step: 0.5 mm step, 200 kN at 2.5 s)", ""] + rep.load()

@@ -114,9 +114,10 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
     if quick:
         return ([(Config(c, "default", sensors="realistic"), k) for c in builder.CONTROLLERS
                  for k in nominal[:1]]
+                + [(Config("adaptive", "default", sensors="realistic"), Case("load-step"))]
                 + [(Config("adaptive", "default", "jacobi", "realistic"), k)
                    for k in issue + errors[:1]]
-                + [(Config("adaptive", "default"), k) for k in nominal[:1] + [Case("load-step")]])
+                + [(Config("adaptive", "default"), k) for k in nominal[:1]])
     runs = []
     for coupling in MASTERS:
         runs += [(Config(c, "default", coupling, "realistic"), k) for c in builder.CONTROLLERS
