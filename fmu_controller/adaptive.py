@@ -87,7 +87,8 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    alone gives with probability 0.3 %, and each update moves towards the measured branch, so
    over 60 s of noise at rest (no window qualifies: the command is inside the band) and in
    motion the estimates stay where the data put them (``tests/test_control_targets.py``,
-   ``test_estimates_do_not_drift``); projection (``proj_ratio``) bounds them in any case. The
+   ``test_estimates_do_not_drift_over_a_minute_of_noise``: within 15 % of the truth over 60 s
+   of steps every 1.5 s with realistic sensors); projection (``proj_ratio``) bounds them in any case. The
    applied command of the window is ``(1 - d) v_k-1 + d v_k-2`` (``d = sample_delay``).
 6. *Load estimate (reported, not fed back).* ``F_load_hat`` follows ``A_c p_L - F_f,d - m_c
    x_d''`` through a first-order filter of ``omega_L`` (20 rad/s: pressure noise 40 kPa becomes

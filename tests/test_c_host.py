@@ -129,9 +129,14 @@ def test_controller_runs_in_c_host(host, unzipped, name):
     proc, out = run_host(host, [ctrl], sets=[(0, "x_ref", X_REF)],
                          outs=[(0, n) for n in ("v", "x_d", "e")])
     assert proc.returncode == 0, explain(proc)
-    # x_ref set before initialisation: the prefilter starts at rest on it, and x stays 0
-    assert out[(0, "x_d")] == pytest.approx(X_REF, rel=1e-12)
-    assert out[(0, "e")] == pytest.approx(-X_REF, rel=1e-12)
+    # x_ref set before initialisation: bumpless, the prefilter starts at rest on the measured
+    # x = 0 and approaches x_ref along its step response; x stays 0
+    from fmu_controller import prefilter
+
+    x_d = X_REF * prefilter.step_response(1.0, 10.0)
+    assert out[(0, "x_d")] == pytest.approx(x_d, rel=1e-9)
+    assert out[(0, "e")] == pytest.approx(-X_REF * prefilter.step_response(0.999, 10.0),
+                                          rel=1e-9)
     assert 0.0 < out[(0, "v")] <= 10.0   # the command extends the piston, within +-v_max
 
 

@@ -57,7 +57,8 @@ def test_reset_and_update_set_every_state_and_output(law):
     law.reset(s, p, 1e-4, 2e-4, 0.0, 1e5)
     wanted = [spec.name for spec in law.STATES + law.OUTPUTS] + ["v", "x_d", "e"]
     assert all(isinstance(getattr(s, n), float) and math.isfinite(getattr(s, n)) for n in wanted)
-    assert s.v == 0.0 and s.x_d == 1e-4 and s.e == pytest.approx(1e-4)
+    # bumpless start: the prefilter at rest on the measured x (2e-4), not on x_ref (1e-4)
+    assert s.v == 0.0 and s.x_d == 2e-4 and s.e == 0.0
     assert (s.x_d_dot, s.x_d_ddot, s.x_d_dddot) == (0.0, 0.0, 0.0)
     x_d_at_t = s.x_d
     law.update(s, p, 5e-4, 2e-4, 0.0, 1e5, 1e-3)

@@ -33,7 +33,7 @@ def test_unknown_variable_lists_close_matches(plant):
 
 
 def test_names_by_causality(plant):
-    assert plant.names("input") == ["v", "F_load"]
+    assert plant.names("input") == ["v", "F_load", "k_load", "x_load"]
     assert plant.names("output")[:3] == ["x", "xdot", "p_L"]
 
 

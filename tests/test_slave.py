@@ -129,7 +129,7 @@ def test_model_description_has_units_bounds_and_structure():
     assert by_name["v"].get("min") == "-1000" and by_name["x"].get("min") is None
     outputs = root.find("ModelStructure/Outputs")
     initial = root.find("ModelStructure/InitialUnknowns")
-    assert [u.get("dependencies") for u in outputs] == [""] * 7
+    assert [u.get("dependencies") for u in outputs] == [""] * 10   # with x_m, xdot_m, p_L_m
     assert [u.get("index") for u in initial] == [u.get("index") for u in outputs]
     children = [c.tag for c in root]
     assert children.index("UnitDefinitions") == children.index("CoSimulation") + 1
