@@ -28,7 +28,8 @@ from orchestrator.cli import command, ensure_fmus, gain_set
 from orchestrator.report_figures import figures
 
 from orchestrator.report_cases import (
-    CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_V_PP, LC_WINDOW, LOAD_PEAK,
+    CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_SMOOTHING, LC_V_PP, LC_WINDOW,
+    LOAD_PEAK,
     LOAD_RECOVERY, MASTER_NAMES, MASTERS, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY,
     SETTLED_FROM, SINE_RMS_MAX, TOL, Case, Config, fmt_mv, fmt_s, fmt_um, passes, plan, run_all,
     yes)
@@ -385,7 +386,9 @@ def _header(argv, wall: float, n_runs: int) -> list[str]:
             "re-run the command.", "",
             "Every run goes through the FMUs with the project's master (orchestrator.system, "
             "the path of `agc-cosim compare`), 1 ms communication step, Gauss-Seidel coupling "
-            "unless the configuration says jacobi. e = x - x_d, both from the same recorded row "
+            "(controller first) unless the configuration says plant-first or jacobi, ideal "
+            "sensors unless it says realistic sensors. e = x - x_d with the true x, both from "
+            "the same recorded row "
             "(x_d: the controller's shaped reference); um = micrometre. Configuration = "
             "controller / gain set (fmu_controller.*.GAIN_SETS).", ""]
 
@@ -400,9 +403,9 @@ def _method() -> list[str]:
             "noise. (The chattering measure of `agc-cosim run`, RMS of v about its centred "
             f"{CHATTER_WINDOW * 1e3:g} ms moving average over the last {CHATTER_SPAN:g} s, is "
             "in the CSVs' metrics.)",
-            f"- limit cycle: in the last {LC_WINDOW:g} s, v swings by more than "
-            f"{fmt_mv(LC_V_PP)} mV plus 6.5 times its standard deviation there (the swing of "
-            f"white noise over 500 samples) with at least {LC_CHANGES} sign changes of "
+            f"- limit cycle: in the last {LC_WINDOW:g} s, v averaged over {LC_SMOOTHING} samples "
+            f"(which takes the sensor noise out, not a relay or a cycle below 100 Hz) swings by "
+            f"more than {fmt_mv(LC_V_PP)} mV with at least {LC_CHANGES} sign changes of "
             "v - mean(v) in each half of that window, or abs(e) leaves the 1 um band at least "
             "twice (a steady offset leaves it once).",
             "- sine: RMS of e after the first second of the 2 Hz, 0.2 mm sine set-point.",
@@ -442,7 +445,11 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
         "takes the worst of three seeds). Step: the worst of step-up and step-down; drive std: "
         "the standard deviation of v over the last second at rest (before the load step); "
         "model errors: the 48 cases below, inside 1 um by 2.5 s, no limit cycle, drive std "
-        f"<= {fmt_mv(DRIVE_STD_MAX)} mV.", ""] + rep.targets("realistic") + [
+        f"<= {fmt_mv(DRIVE_STD_MAX)} mV. With the plant stepping first the controller samples "
+        "the plant at t_k+1 on its clock's t_k: it cannot tell this master from the other "
+        "Gauss-Seidel order (the same flow follows the same command), so its shaped reference "
+        "is one sample late against the plant, which is the step peak of about 1.1 um there.",
+        ""] + rep.targets("realistic") + [
         "### Beside the PID and backstepping, same sensors, same masters", ""] \
         + rep.against_pid("realistic") + [
         "## The same with ideal sensors", ""] + rep.targets("ideal") + rep.against_pid("ideal")

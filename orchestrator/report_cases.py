@@ -118,7 +118,10 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
                 + [(Config("adaptive", "default", "jacobi", "realistic"), k)
                    for k in issue + errors[:1]]
                 + [(Config("adaptive", "default"), k) for k in nominal[:1]])
-    runs = []
+    # the minute-long runs first: the pool's workers then finish together
+    runs = [(Config("adaptive", "default", "jacobi", "realistic"), Case("steps-60s")),
+            (Config("adaptive", "default", "jacobi", "realistic"),
+             Case("steps-60s", (("break points", 0.7),)))]
     for coupling in MASTERS:
         runs += [(Config(c, "default", coupling, "realistic"), k) for c in builder.CONTROLLERS
                  for k in issue]
@@ -132,9 +135,6 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
     runs += [(Config("adaptive", "full_state", "gauss-seidel", "realistic"), k)
              for k in nominal + [Case("load-step")]]
     runs += [(Config("adaptive", "full_state", "jacobi"), nominal[0])]
-    runs += [(Config("adaptive", "default", "jacobi", "realistic"), Case("steps-60s")),
-             (Config("adaptive", "default", "jacobi", "realistic"),
-              Case("steps-60s", (("break points", 0.7),)))]
     return runs
 
 
