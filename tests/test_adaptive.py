@@ -12,6 +12,7 @@ from fmu_common.units import BASE_UNITS
 from fmu_common.variables import defaults
 from fmu_controller import adaptive, common, prefilter
 from fmu_plant import physics
+from loop_jacobian import one_step_map, spectral_radius_at
 from orchestrator.direct import simulate
 
 P = defaults(adaptive.PARAMETERS)
@@ -177,29 +178,12 @@ def spectral_radius(factor=1.0, beta_e=1.0, dt=1e-3, delay=0, regime="sliding"):
     pp = dict(PLANT, b_r=0.0, b_l=0.0, m_r=1.0, m_l=1.0, beta_e=PLANT["beta_e"] * beta_e)
     if regime == "sliding":
         pp.update(sigma0=1.0, sigma1=0.0, F_c=1e6, F_s=1e6)
-    names = [v.name for v in adaptive.STATES + adaptive.OUTPUTS] + ["v", "x_d", "e"]
-
-    def step(vec):
-        s = SimpleNamespace(**dict(zip(names, vec[4:])))
-        previous = s.v
-        adaptive.update(s, pc, 0.0, vec[0], vec[1], vec[2], dt)
-        plant = physics.advance(tuple(vec[:4]), (previous if delay else s.v, 0.0), dt, pp)
-        return np.array(list(plant) + [getattr(s, n) for n in names])
-
-    s = fresh(pc)
-    vec = np.array([0.0] * 4 + [getattr(s, n) for n in names])
+    step, names, vec = one_step_map(adaptive, pc, pp, dt, delay)
     memory = ("v_i", "v") if delay else ("v_i",)
-    keep = [0, 1, 2] + ([3] if regime == "presliding" else []) + [4 + names.index(n)
-                                                                  for n in memory]
-    h = np.maximum(np.abs(vec), 1.0) * 1e-7
-    h[:4] = (1e-10, 1e-9, 1e-1, 1e-12)
-    jac = np.empty((len(keep), len(keep)))
-    for j, i in enumerate(keep):
-        d = np.zeros_like(vec)
-        d[i] = h[i]
-        jac[:, j] = ((step(vec + d) - step(vec - d)) / (2 * h[i]))[keep]
-    eigenvalues = [e for e in np.linalg.eigvals(jac) if abs(e - 1.0) > 1e-7]  # z - x conserved
-    return float(max(abs(np.array(eigenvalues))))
+    plant = [0, 1, 2, 3] if regime == "presliding" else [0, 1, 2]
+    keep = plant + [4 + names.index(n) for n in memory]
+    return spectral_radius_at(step, vec, keep, (1e-10, 1e-9, 1e-1, 1e-12)[:len(plant)],
+                              conserved=regime == "presliding")
 
 
 @pytest.mark.parametrize("dt", [1e-3, 5e-4])

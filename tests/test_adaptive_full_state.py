@@ -12,6 +12,7 @@ import pytest
 from fmu_common.variables import defaults
 from fmu_controller import adaptive
 from fmu_plant import physics
+from loop_jacobian import one_step_map, spectral_radius_at
 from orchestrator.direct import simulate
 
 P = dict(defaults(adaptive.PARAMETERS), **adaptive.GAIN_SETS["full_state"], sample_delay=0.0)
@@ -120,29 +121,12 @@ def spectral_radius(gains, slope, beta_e, dt=1e-3, delay=0):
     pc.update(LINEAR, mu0=0.0, Gamma_u=0.0)
     pp = dict(PLANT, **LINEAR)
     pp.update(m_r=slope, m_l=slope, beta_e=PLANT["beta_e"] * beta_e)
-    names = [v.name for v in adaptive.STATES + adaptive.OUTPUTS] + ["v", "x_d", "e"]
-
-    def step(vec):
-        s = SimpleNamespace(**dict(zip(names, vec[4:])))
-        previous = s.v
-        adaptive.update(s, pc, 0.0, vec[0], vec[1], vec[2], dt)
-        plant = physics.advance(tuple(vec[:4]), (previous if delay else s.v, 0.0), dt, pp)
-        return np.array(list(plant) + [getattr(s, n) for n in names])
-
-    s = fresh(pc)
-    vec = np.array([0.0] * 4 + [getattr(s, n) for n in names])
+    step, names, vec = one_step_map(adaptive, pc, pp, dt, delay)
     for _ in range(50):
         vec = step(vec)
     memory = DYNAMIC + (("v",) if delay else ())
     keep = [0, 1, 2] + [4 + names.index(n) for n in memory]    # x, xdot, p_L and the memory
-    h = np.maximum(np.abs(vec), 1.0) * 1e-7
-    h[:3] = (1e-9, 1e-8, 1.0)
-    jac = np.empty((len(keep), len(keep)))
-    for j, i in enumerate(keep):
-        d = np.zeros_like(vec)
-        d[i] = h[i]
-        jac[:, j] = ((step(vec + d) - step(vec - d)) / (2 * h[i]))[keep]
-    return float(max(abs(np.linalg.eigvals(jac))))
+    return spectral_radius_at(step, vec, keep, (1e-9, 1e-8, 1.0))
 
 
 def test_sampled_loop_is_stable_over_slope_and_bulk_modulus_errors():
