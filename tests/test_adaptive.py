@@ -13,7 +13,6 @@ from fmu_common.variables import defaults
 from fmu_controller import adaptive, common, prefilter
 from fmu_plant import physics
 from loop_jacobian import one_step_map, spectral_radius_at
-from orchestrator.direct import simulate
 
 P = defaults(adaptive.PARAMETERS)
 PLANT = physics.DEFAULTS
