@@ -201,3 +201,20 @@ def test_gain_margins_are_those_of_the_docstring():
     assert spectral_radius(2.7) < 1.0 < spectral_radius(2.9)
     assert spectral_radius(1.9, 0.8) < 1.0 < spectral_radius(2.1, 0.8)
     assert spectral_radius(6.0, 1.0, delay=1) < 1.0
+
+
+def test_the_default_path_never_reads_xdot():
+    """xdot may be left unconnected or be a noisy encoder difference: a sequence of samples
+    with any xdot gives the same commands and states, bit for bit."""
+    runs = []
+    for xdot in (0.0, 1.0, -7.5):
+        s = fresh()
+        out = []
+        for k in range(300):
+            x = 5e-4 * prefilter.step_response(k * 1e-3, 10.0) + 1e-7 * math.sin(k)
+            adaptive.update(s, P, 5e-4, x, xdot * math.cos(k), 1e5 + 3e4 * math.sin(3 * k),
+                            1e-3)
+            out.append(tuple(getattr(s, n.name) for n in adaptive.STATES + adaptive.OUTPUTS
+                             if n.name != "xdot_last") + (s.v,))
+        runs.append(out)
+    assert runs[0] == runs[1] == runs[2]
