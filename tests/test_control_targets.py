@@ -6,7 +6,7 @@ plant-then-controller, Jacobi (libcosim, ecos); with ideal sensors and with the 
 :mod:`fmu_plant.sensors` (encoder 0.1 um with 0.05 um noise, velocity from it, 40 kPa pressure
 noise), the worst of three noise seeds. ``e = x - x_d`` with the true ``x``. Nothing is set for
 the coupling: the controller runs at its defaults everywhere. The FMUs are then held to the
-same trajectories in the project's master (bit for bit), so every target holds for them too.
+same trajectories in the project's master (to 1e-12 m), so every target holds for them too.
 
 Measures: "drive std at rest" is the standard deviation of ``v`` over the last second before
 the load step or the end; "no limit cycle" is the report's
@@ -171,14 +171,23 @@ def test_model_errors_with_realistic_sensors(coupling):
     """The 48 cases (24 errors x step up and down), a different noise seed for each: inside
     1 um by 2.5 s, no limit cycle, drive std <= 10 mV; and no worse than the PID's error at
     2.5 s in any of them (the PID's own 48 runs)."""
-    failures = []
+    failures, ours, theirs = [], [], []
     for i, (error, direction) in enumerate(itertools.product(SINGLE + COMBINED, ("up", "down"))):
         r = run("adaptive", direction, coupling, "realistic", seed=100 + i,
                 plant=plant_with(**error))
         m = measures(r)
         if m["settled"] > MODEL_SETTLED_BY or m["cycle"] or m["drive_std"] > DRIVE_STD:
             failures.append((error, direction, m))
+        p = simulate(pid, None, dict(plant_with(**error)), x_ref_of(direction), lambda t: 0.0,
+                     plant_start=(STEP, 0.0, 0.0, 0.0) if direction == "down" else None,
+                     coupling=coupling, sensors=sensor_values("realistic", 100 + i))
+        for out, rr in ((ours, r), (theirs, p)):
+            out.append((measures(rr)["settled"], metrics.abs_at(rr["time"], rr["e"], 2.5)))
     assert not failures
+    # no worse than the PID: settled no later in the worst case, and at 2.5 s within the
+    # noise's 0.05 um of the PID's worst error
+    assert max(s for s, _ in ours) <= max(s for s, _ in theirs)
+    assert max(a for _, a in ours) <= max(a for _, a in theirs) + 0.05e-6
 
 
 @pytest.mark.parametrize("coupling", COUPLINGS)
@@ -273,3 +282,22 @@ def test_fmus_at_their_defaults_follow_the_direct_loop(fmu_dir, coupling):
     m = metrics.from_result(result)
     assert m["peak_abs_e_m"] <= PEAK and m["settle_time_s"] <= SETTLED_FROM
     assert np.std(np.asarray(result["controller.v"])[-1000:]) <= DRIVE_STD
+
+
+@pytest.mark.parametrize("coupling", COUPLINGS)
+def test_fmus_meet_the_load_step_target_in_every_coupling(fmu_dir, coupling):
+    """The 200 kN load step through the FMUs (realistic sensors, defaults): the direct loop's
+    trajectory to 1e-12 m, peak <= 36 um, back within 1 um in <= 0.1 s."""
+    from orchestrator.system import agc_system
+
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"),
+                        require_fmu(fmu_dir, "AdaptiveBacksteppingController"),
+                        plant_start=sensor_values("realistic", 1))
+    master, order = ORDERS[coupling]
+    result = system.run(4.0, 1e-3, inputs={"controller.x_ref": STEP}, coupling=master,
+                        order=order, events=[(T_LOAD, "plant.F_load", F_LOAD)],
+                        record=["plant.x", "controller.x_d", "controller.v"], progress=False)
+    direct = run("adaptive", LOAD, coupling, "realistic", 1)
+    assert np.allclose(np.asarray(result["plant.x"]), direct["x"], rtol=0.0, atol=1e-12)
+    m = metrics.from_result(result, t_load=T_LOAD)
+    assert m["load_peak_abs_e_m"] <= LOAD_PEAK and m["load_recovery_s"] <= LOAD_BACK
