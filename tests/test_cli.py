@@ -213,3 +213,21 @@ def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu
     assert cli.ensure_fmus(tmp_path / "dist", ["pid"]) == tmp_path / "dist"
     assert f"warning: {PLANT}.fmu in" in capsys.readouterr().err
     assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime == 1.0
+
+
+def test_sensors_option_measures_through_the_sensor_set(capsys, fmu_dir, tmp_path):
+    """--sensors realistic: the controller sees the encoder and transducer readings (x_m
+    quantised to 0.1 um, p_L_m noisy), the plant's true x is recorded beside them."""
+    require_fmu(fmu_dir, "PidController")
+    out = tmp_path / "realistic.csv"
+    code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                       "--sensors", "realistic", "--fmus", fmu_dir, "--output", out,
+                       "--stop-time", "0.2")
+    assert code == 0, err
+    result = read_csv(out)
+    x_m = np.asarray(result["plant.x_m"])
+    assert np.allclose(x_m / 1e-7, np.round(x_m / 1e-7), atol=1e-6)
+    assert np.std(np.asarray(result["plant.p_L_m"]) - np.asarray(result["plant.p_L"])) > 1e4
+    code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                       "--sensors", "nope", "--fmus", fmu_dir)
+    assert code == 2 and "no such sensor set" in err and "Traceback" not in err
