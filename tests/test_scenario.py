@@ -72,3 +72,23 @@ def test_system_start_values_win_over_the_scenario(fmu_dir, p_controller_fmu):
                         plant_start={"x_start": 1e-4})
     r = scenario.load("step-down").run(system, stop_time=0.01, step_size=5e-3)
     assert r["plant.x"][0] == 1e-4 and len(r) == 3
+
+
+def test_sensors_and_sines_keys():
+    sine = scenario.load("sine")
+    assert sine.sines == {"controller.x_ref": (2e-4, 2.0)} and sine.sensors is None
+    t = np.array([0.0, 0.125, 0.25, 0.375])
+    np.testing.assert_allclose(sine.value_at("controller.x_ref", t), [0.0, 2e-4, 0.0, -2e-4],
+                               atol=1e-18)
+    assert scenario.load("steps-60s").sensors == "realistic"
+    with pytest.raises(CosimError, match="sensors 'perfect' is not one of ideal, realistic"):
+        scenario.Scenario.from_dict("bad", {"stop_time": 1.0, "sensors": "perfect"})
+
+
+def test_a_sine_drives_its_input_before_every_step(fmu_dir, p_controller_fmu):
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu)
+    r = scenario.load("sine").run(system, stop_time=0.2)
+    # the stand-in's x_d is the x_ref held over the step: the sine at the step's start
+    t = np.asarray(r.time)
+    np.testing.assert_allclose(np.asarray(r["controller.x_d"])[1:],
+                               2e-4 * np.sin(2 * np.pi * 2.0 * t[:-1]), rtol=0, atol=1e-15)
