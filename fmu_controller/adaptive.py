@@ -15,7 +15,7 @@ rows below and calls :func:`reset` and :func:`update`. Two paths share them:
 Why the full-state path fails in a real loop (measured, ``tests/test_control_targets.py``):
 its command contains ``beta (k3 + ...) A_c/m_c p_L`` (6.1e-6 V/Pa: 40 kPa of transducer noise
 is 0.24 V) and ``beta alpha2 xdot`` (1190 V per m/s: one 0.1 um encoder count per 1 ms sample
-is 0.12 V): the drive's noise at rest is 0.19 V; its z2-z3 pair near 1500 rad/s, half the
+is 0.12 V): the drive's noise at rest is 0.18-0.19 V; its z2-z3 pair near 1500 rad/s, half the
 Nyquist rate, leaves no phase for one more sample of delay (Jacobi: limit cycle at +-10 V
 unless ``sample_delay = 1``, and then unstable in a Gauss-Seidel master).
 
@@ -32,7 +32,8 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    ``t_k`` acts, the volume balance ``d/dt (A_c x + p_L/k_p) = q - C_t p_L`` gives the exact
    zero-order-hold flow::
 
-       q_ff = [A_c (x_d(t_b) - x_d(t_a)) + (p_d(t_b) - p_d(t_a))/k_p]/dt + C_t (p_d(t_a) + p_d(t_b))/2
+       q_ff = [A_c (x_d(t_b) - x_d(t_a)) + (p_d(t_b) - p_d(t_a))/k_p]/dt
+              + C_t (p_d(t_a) + p_d(t_b))/2
        p_d  = (m_c x_d'' + F_f,d)/A_c,   F_f,d = LuGre along x_d' (state z_hat, stepped exactly)
 
    ``u_ff = q_ff/(D_p K_m)``. Nothing measured enters it: it carries no sensor noise. It is the
@@ -49,9 +50,9 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    against 0.009 um for the exact ``d`` (0.04 um for the wrong one).
 3. *Position feedback, noise-limited.* ``u_fb = Kp (x_d - x) + Ki int (x_d - x) dt`` (the
    PID baseline's gains, conditional integration): the measured position is the only feedback.
-   Margins (the loop linearised at rest, dead band removed, ``tests/test_adaptive.py``; the
-   plant sliding with viscous friction only is the least damped case, presliding on the
-   bristles is far more damped)::
+   Margins (the loop linearised at rest, dead band removed: ``spectral_radius`` of
+   ``tests/test_adaptive.py``, which asserts the 1 ms entries; the plant sliding with viscous
+   friction only is the least damped case, presliding on the bristles is far more damped)::
 
        gains x (Kp, Ki) at the stability limit    1 ms: GS    1 ms: Jacobi   0.5 ms: GS  Jacobi
        sliding, beta_e nominal                       2.8         > 8            1.5       6.7
@@ -88,8 +89,9 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    over 60 s of noise at rest (no window qualifies: the command is inside the band) and in
    motion the estimates stay where the data put them (``tests/test_control_targets.py``,
    ``test_estimates_do_not_drift_over_a_minute_of_noise``: within 15 % of the truth over 60 s
-   of steps every 1.5 s with realistic sensors); projection (``proj_ratio``) bounds them in any case. The
-   applied command of the window is ``(1 - d) v_k-1 + d v_k-2`` (``d = sample_delay``).
+   of steps every 1.5 s with realistic sensors); projection (``proj_ratio``) bounds them in any
+   case. The applied command of the window is ``(1 - d) v_k-1 + d v_k-2`` (``d =
+   sample_delay``).
 6. *Load estimate (reported, not fed back).* ``F_load_hat`` follows ``A_c p_L - F_f,d - m_c
    x_d''`` through a first-order filter of ``omega_L`` (20 rad/s: pressure noise 40 kPa becomes
    0.4 kN). Fed back, any bandwidth the noise allows (< 300 rad/s) slows the load recovery that

@@ -1,4 +1,4 @@
-r"""The paper's full-state law (Section 3): adaptive backstepping, LuGre observer, dead-zone inverse.
+r"""The paper's full-state law (Section 3): adaptive backstepping, LuGre observer, DZ inverse.
 
 The path of :mod:`fmu_controller.adaptive` with ``state_feedback = 1`` (``GAIN_SETS["paper"]``,
 ``["paper_structure"]`` and ``["full_state"]``): :func:`update` is called by

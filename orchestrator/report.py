@@ -1,4 +1,4 @@
-"""The control-performance report of issues 7 and 12: ``agc-cosim report`` writes ``docs/results.md``.
+"""The control-performance report (issues 7, 12): ``agc-cosim report`` writes ``docs/results.md``.
 
 ``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
 [--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
@@ -316,7 +316,8 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    f"column ({k_oil:.3g} N/m) is {fmt_um(F_load / k_oil)} um of static compression, "
                    "and the step rings the lightly damped oil-column mode within about one "
                    "sample, before a sampled controller can act; the adaptive controller "
-                   f"(realistic sensors, Gauss-Seidel) peaks at {fmt_um(ml['load_peak_abs_e_m'])} um, "
+                   "(realistic sensors, Gauss-Seidel) peaks at "
+                   f"{fmt_um(ml['load_peak_abs_e_m'])} um, "
                    f"{ml['load_peak_abs_e_m'] * k_oil / F_load:.3g} times that. The paper shows "
                    "no load case.")
     jac = [(c, rep.get(c, up)) for c in rep.configs if c.coupling == "jacobi"]
