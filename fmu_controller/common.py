@@ -8,7 +8,8 @@ defaults.
 from fmu_common.variables import Var
 
 INPUTS = (
-    Var("x_ref", "m", 0.0, "Position set-point, raw (the controller's prefilter shapes it)"),
+    Var("x_ref", "m", 0.0, "Position set-point, raw: the prefilter shapes it, starting at rest "
+        "on the measured x (a start value is approached, not stepped)"),
     Var("x", "m", 0.0, "Measured piston displacement"),
     Var("xdot", "m/s", 0.0, "Measured piston velocity"),
     Var("p_L", "Pa", 0.0, "Measured load pressure"),
