@@ -25,6 +25,7 @@ import numpy as np
 
 from orchestrator import build as builder
 from orchestrator.cli import command, ensure_fmus, gain_set
+from orchestrator.fmi import CosimError
 from orchestrator.report_figures import figures
 
 from orchestrator.report_cases import (
@@ -422,13 +423,16 @@ def _method() -> list[str]:
 
 
 def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir=None,
-             jobs=1, argv=()) -> dict:
-    """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome})."""
+             jobs=1, argv=(), sensors=None) -> dict:
+    """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome}).
+
+    ``sensors``: only the runs with this sensor set ("ideal" or "realistic"); default both.
+    """
     from orchestrator.sampling import nominal_values
 
     start = time.perf_counter()
     ctrl = fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu"
-    runs = plan(quick)
+    runs = [r for r in plan(quick) if sensors is None or r[0].sensors == sensors]
     results = run_all(runs, fmu_dir, csv_dir, jobs)
     rep = Report(results)
     figs = figures(results, figure_dir)
@@ -481,9 +485,13 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
 
 @command("report", "run every case and write the control-performance report (docs/results.md)")
 def _report(args):
+    if args.sensors not in (None, "ideal", "realistic"):
+        raise CosimError(f"--sensors {args.sensors!r}: the report has ideal and realistic runs")
     fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
-    argv = ["report"] + (["--quick"] if args.quick else [])
-    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv)
+    argv = ["report"] + (["--quick"] if args.quick else []) + (
+        ["--sensors", args.sensors] if args.sensors else [])
+    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv,
+             args.sensors)
 
 
 @_report.configure
@@ -493,6 +501,9 @@ def _(parser):
     parser.add_argument("--output", type=Path, default=Path("docs/results.md"))
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
     parser.add_argument("--quick", action="store_true", help="a small subset (tests)")
+    parser.add_argument("--sensors", default=None, metavar="SET",
+                        help="only the runs with this sensor set: ideal or realistic (default: "
+                             "both, realistic first)")
     parser.add_argument("--csv-dir", type=Path, default=None,
                         help="also write every run's recording as CSV here")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),

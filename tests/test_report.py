@@ -189,3 +189,12 @@ def test_figures_exist_and_are_png(quick):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", link
         height, width = matplotlib.image.imread(path).shape[:2]
         assert height > 200 and width > 200
+
+
+def test_report_sensors_option(quick, capsys, tmp_path):
+    """--sensors keeps the runs of one set; an unknown set is one line, before any FMU."""
+    runs = rc.plan(quick=True)
+    assert {c.sensors for c, _ in runs} == {"ideal", "realistic"}
+    code = cli.main(["report", "--sensors", "perfect", "--fmus", str(tmp_path / "none")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--sensors 'perfect'" in err and "Traceback" not in err
