@@ -47,7 +47,7 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    them: a timing error ``tau`` of the feedforward is a flow error ``A_c x_d'' tau``, which the
    position loop below reduces by its sensitivity ``S(j w) ~ (w/Kv)(w/w_i)`` at the reference's
    10 rad/s (about 0.05): measured 0.02 um of peak error for ``d`` = 0.5 in every coupling
-   against 0.009 um for the exact ``d`` (0.04 um for the wrong one).
+   against 0.009 um for the exact ``d`` (0.04 um for the wrong one; ``tests/test_adaptive.py``).
 3. *Position feedback, noise-limited.* ``u_fb = Kp (x_d - x) + Ki int (x_d - x) dt`` (the
    PID baseline's gains, conditional integration): the measured position is the only feedback.
    Margins (the loop linearised at rest, dead band removed: ``spectral_radius`` of

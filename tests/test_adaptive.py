@@ -218,3 +218,19 @@ def test_the_default_path_never_reads_xdot():
                              if n.name != "xdot_last") + (s.v,))
         runs.append(out)
     assert runs[0] == runs[1] == runs[2]
+
+
+def test_half_a_sample_of_feedforward_lead_serves_both_couplings():
+    """The docstring's step 2, measured on the 0.5 mm step with ideal sensors: the default
+    d = 0.5 is within 0.03 um of peak error in a Gauss-Seidel and a Jacobi loop; the d exact
+    for the loop gives about 0.01 um, the one exact for the other loop about 0.04 um."""
+    from orchestrator.direct import simulate
+
+    def peak(d, coupling):
+        r = simulate(adaptive, {"sample_delay": d}, None, lambda t: 5e-4, lambda t: 0.0,
+                     t_end=1.5, coupling=coupling)
+        return float(np.max(np.abs(r["e"])))
+
+    for exact, wrong, coupling in ((0.0, 1.0, "gauss-seidel"), (1.0, 0.0, "jacobi")):
+        assert peak(exact, coupling) < 0.012e-6 < 0.03e-6 < peak(wrong, coupling), coupling
+        assert peak(0.5, coupling) < 0.025e-6, coupling
