@@ -8,11 +8,21 @@ defaults.
 from fmu_common.variables import Var
 
 INPUTS = (
-    Var("x_ref", "m", 0.0, "Position set-point, raw (the controller's prefilter shapes it)"),
+    Var("x_ref", "m", 0.0, "Position set-point, raw: the prefilter shapes it, starting at rest "
+        "on the measured x (a start value is approached, not stepped)"),
     Var("x", "m", 0.0, "Measured piston displacement"),
     Var("xdot", "m/s", 0.0, "Measured piston velocity"),
     Var("p_L", "Pa", 0.0, "Measured load pressure"),
 )
+
+
+def inputs(notes=None):
+    """:data:`INPUTS` with the descriptions in ``notes`` ({name: text}) for what a law needs."""
+    notes = notes or {}
+    return tuple(spec._replace(description=notes.get(spec.name, spec.description))
+                 for spec in INPUTS)
+
+
 #: Inputs larger than these are refused (an AGC stroke is centimetres, pressures < 1 GPa).
 INPUT_LIMITS = {"x_ref": 10.0, "x": 10.0, "xdot": 100.0, "p_L": 1e10}
 

@@ -1,4 +1,4 @@
-"""The control-performance report of issue 7: ``agc-cosim report`` writes ``docs/results.md``.
+"""The control-performance report (issues 7, 12): ``agc-cosim report`` writes ``docs/results.md``.
 
 ``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
 [--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
@@ -25,12 +25,15 @@ import numpy as np
 
 from orchestrator import build as builder
 from orchestrator.cli import command, ensure_fmus, gain_set
+from orchestrator.fmi import CosimError
+from orchestrator.report_figures import figures
 
 from orchestrator.report_cases import (
-    CHATTER_MAX, CHATTER_SPAN, CHATTER_WINDOW, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC,
+    CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC,
     LC_V_PP, LC_WINDOW, LOAD_PEAK,
-    LOAD_RECOVERY, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY, TOL, Case, Config, fmt_mv, fmt_s,
-    fmt_um, passes, plan, run_all, yes)
+    LOAD_RECOVERY, MASTER_NAMES, MASTERS, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY,
+    SETTLED_FROM, SINE_RMS_MAX, TOL, Case, Config, fmt_mv, fmt_s, fmt_um, passes, plan, run_all,
+    yes)
 
 
 def cite(relative: str) -> str:
@@ -59,18 +62,94 @@ class Report:
         return None if out is None else out.get("metrics")
 
     def cases(self, config, kind):
-        return [k for c, k in self.results if c == config and (k.factors != ()) == (
-            kind == "model error") and (k.scenario == "load-step") == (kind == "load")]
+        """The cases of ``config`` of ``kind``: nominal (the steps), model error, load, sine."""
+        def kind_of(k):
+            if k.scenario == "steps-60s":
+                return "minute"
+            if k.factors:
+                return "model error"
+            return {"load-step": "load", "sine": "sine"}.get(k.scenario, "nominal")
+        return [k for c, k in self.results if c == config and kind_of(k) == kind]
+
+    def worst(self, config, kind, key):
+        values = [m[key] for k in self.cases(config, kind)
+                  if (m := self.get(config, k)) is not None]
+        return max(values) if values else math.nan
+
+    def targets(self, sensors: str) -> list[str]:
+        """Issue 12's targets for the adaptive controller at its defaults, one row per master."""
+        rows = []
+        for coupling in MASTERS:
+            a = Config("adaptive", "default", coupling, sensors)
+            if not self.cases(a, "nominal"):
+                continue
+            steps = [self.get(a, k) for k in self.cases(a, "nominal")]
+            load = [self.get(a, k) for k in self.cases(a, "load")]
+            sine = [self.get(a, k) for k in self.cases(a, "sine")]
+            errors = [(k, self.get(a, k)) for k in self.cases(a, "model error")]
+            if None in steps + load + sine:
+                rows.append([MASTER_NAMES[coupling]] + ["failed"] * 9)
+                continue
+            def top(ms, key):
+                return max((m[key] for m in ms), default=math.nan)
+
+            peak, settled = top(steps, "peak_abs_e_m"), top(steps, "settle_time_s")
+            std = top(steps + load, "drive_std_V")
+            cycle = any(m["limit_cycle"] for m in steps + load)
+            lp, lb = top(load, "load_peak_abs_e_m"), top(load, "load_recovery_s")
+            rms = top(sine, "rms_e_after_1s_m")
+            met = sum(m is not None and passes("model error", k.scenario, m) for k, m in errors)
+            ok = (peak <= PEAK_MAX and settled <= SETTLED_FROM and std <= DRIVE_STD_MAX
+                  and not cycle and lp <= LOAD_PEAK and lb <= LOAD_RECOVERY
+                  and rms <= SINE_RMS_MAX and met == len(errors))
+            rows.append([MASTER_NAMES[coupling], fmt_um(peak), fmt_s(settled), fmt_mv(std),
+                         yes(cycle), fmt_um(lp), fmt_s(lb), fmt_um(rms),
+                         f"{met} of {len(errors)}" if errors else "-", yes(ok)])
+        return table(["master", f"step peak abs e [um] (<= {fmt_um(PEAK_MAX)})",
+                      f"settled from [s] (<= {SETTLED_FROM:g})",
+                      f"drive std at rest [mV] (<= {fmt_mv(DRIVE_STD_MAX)})", "limit cycle",
+                      f"load: peak [um] (<= {fmt_um(LOAD_PEAK)})",
+                      f"load: back within 1 um [s] (<= {LOAD_RECOVERY:g})",
+                      f"sine: RMS e [um] (<= {fmt_um(SINE_RMS_MAX)})",
+                      "model errors met", "all met"], rows)
+
+    def against_pid(self, sensors: str) -> list[str]:
+        """The adaptive controller beside the PID and backstepping under the same sensors."""
+        rows = []
+        for coupling in MASTERS:
+            for controller in ("adaptive", "pid", "backstepping"):
+                c = Config(controller, "default", coupling, sensors)
+                if not self.cases(c, "nominal"):
+                    continue
+                cells = [self.worst(c, "nominal", "peak_abs_e_m"),
+                         max(self.worst(c, "nominal", "drive_std_V"),
+                             self.worst(c, "load", "drive_std_V")),
+                         self.worst(c, "load", "load_peak_abs_e_m"),
+                         self.worst(c, "load", "load_recovery_s"),
+                         self.worst(c, "sine", "rms_e_after_1s_m")]
+                errors = [self.get(c, k) for k in self.cases(c, "model error")]
+                rows.append([MASTER_NAMES[coupling] if controller == "adaptive" else "",
+                             controller, fmt_um(cells[0]), fmt_mv(cells[1]), fmt_um(cells[2]),
+                             fmt_s(cells[3]), fmt_um(cells[4]),
+                             fmt_um(max((m["abs_e_at_2.5s_m"] for m in errors if m),
+                                        default=math.nan)) if errors else "-"])
+        return table(["master", "controller", "step peak abs e [um]", "drive std at rest [mV]",
+                      "load: peak [um]", "load: back within 1 um [s]", "sine: RMS e [um]",
+                      "model errors: worst abs e at 2.5 s [um]"], rows)
 
     def nominal(self) -> list[str]:
         rows = []
         for c in self.configs:
+            if c.sensors != "ideal" or c.coupling != "gauss-seidel":
+                continue
             for k in self.cases(c, "nominal"):
+                if k.scenario not in SETTLE_BY:
+                    continue
                 m, paper, i = self.get(c, k), PAPER[c.controller], int(k.scenario == "step-down")
                 t_at, dev = paper.get("steady", (paper.get("settle", (2.0, 2.2))[i], TOL))
                 cells = ["failed"] * 6 if m is None else [
                     fmt_um(m["peak_abs_e_m"]), fmt_s(m["settle_time_s"]),
-                    fmt_um(m[f"abs_e_at_{t_at:g}s_m"]), fmt_mv(m["chatter_rms_V"]),
+                    fmt_um(m[f"abs_e_at_{t_at:g}s_m"]), fmt_mv(m["drive_std_V"]),
                     yes(m["limit_cycle"]), yes(passes("nominal", k.scenario, m))]
                 settle = fmt_s(paper["settle"][i]) if "settle" in paper else "-"
                 rows.append([c.label, k.scenario, fmt_um(paper["peak"][i]), cells[0], settle,
@@ -78,8 +157,8 @@ class Report:
                              + fmt_um(dev), *cells[2:]])
         return table(["configuration", "step", "paper: peak abs e [um]", "ours: peak abs e [um]",
                       "paper: settled from [s]", "ours: settled from [s]", "t [s]",
-                      "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: v chatter [mV]",
-                      "limit cycle", "nominal target met"], rows)
+                      "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: drive std [mV]",
+                      "limit cycle", "issue 12 step target met"], rows)
 
     def model_summary(self) -> list[str]:
         rows = []
@@ -122,108 +201,6 @@ class Report:
         return table(["configuration", "peak abs e before the load [um]",
                       "load: peak abs e [um]", "load: back within 1 um after [s]",
                       "v chatter after recovery [mV]", "limit cycle", "load target met"], rows)
-
-    def summary(self) -> list[str]:
-        """Issue 7's targets for the adaptive controller with its default gains."""
-        rows, a = [], Config("adaptive", "default")
-        for k in self.cases(a, "nominal"):
-            m = self.get(a, k)
-            if m is None:
-                continue
-            rivals = [(c, self.get(c, k)) for c in self.configs if c.controller != "adaptive"
-                      and c.coupling == a.coupling and self.get(c, k) is not None]
-            best = min(rivals, key=lambda cm: cm[1]["peak_abs_e_m"], default=None)
-            rows += [[f"{k.scenario}: peak abs e <= {fmt_um(PEAK_MAX)} um",
-                      f"{fmt_um(m['peak_abs_e_m'])} um", yes(m["peak_abs_e_m"] <= PEAK_MAX)],
-                     [f"{k.scenario}: abs e < 1 um from {SETTLE_BY[k.scenario]:g} s",
-                      f"from {fmt_s(m['settle_time_s'])} s",
-                      yes(m["settle_time_s"] <= SETTLE_BY[k.scenario])],
-                     [f"{k.scenario}: no chattering (v chatter < {fmt_mv(CHATTER_MAX)} mV), "
-                      "no limit cycle", f"{fmt_mv(m['chatter_rms_V'])} mV, limit cycle "
-                      f"{yes(m['limit_cycle'])}",
-                      yes(m["chatter_rms_V"] < CHATTER_MAX and not m["limit_cycle"])]]
-            if best:
-                rows.append([f"{k.scenario}: smaller peak abs e than every baseline run",
-                             f"{fmt_um(m['peak_abs_e_m'])} vs {fmt_um(best[1]['peak_abs_e_m'])}"
-                             f" um ({best[0].label})",
-                             yes(m["peak_abs_e_m"] < best[1]["peak_abs_e_m"])])
-        for c in (a, Config("adaptive", "default", "jacobi")):
-            ks = [k for k in self.cases(c, "model error")]
-            ms = [self.get(c, k) for k in ks]
-            if ks:
-                met = sum(m is not None and passes("model error", k.scenario, m)
-                          for k, m in zip(ks, ms))
-                rows.append([f"{c.label}: model error, abs e < 1 um by {MODEL_SETTLE_BY:g} s, "
-                             "no limit cycle", f"{met} of {len(ks)} runs", yes(met == len(ks))])
-            for k in self.cases(c, "load"):
-                m = self.get(c, k)
-                if m is not None:
-                    rows.append([f"{c.label}: load step, peak < {fmt_um(LOAD_PEAK)} um, back "
-                                 f"within 1 um in {LOAD_RECOVERY:g} s",
-                                 f"{fmt_um(m['load_peak_abs_e_m'])} um, "
-                                 f"{fmt_s(m['load_recovery_s'])} s", yes(passes("load", "", m))])
-        return table(["target (adaptive controller, default gains)", "measured", "met"], rows)
-
-
-# ---- figures ------------------------------------------------------------------------------
-def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
-    """The paper's Figures 5 and 6 (and the load step) for the default and the paper gains,
-    plus ``abs-error.png``: |e| on a log scale against the 1 um band (plots.py has none)."""
-    from orchestrator import plots, scenario as scenarios
-    from orchestrator.results import Result
-
-    folder.mkdir(parents=True, exist_ok=True)
-    runs = {}
-    for (c, k), out in results.items():
-        if "data" in out and not k.factors and c.coupling == "gauss-seidel":
-            runs.setdefault(k.scenario, {})[c] = Result(out["names"], out["data"])
-    written = []
-    for scenario, by_config in runs.items():
-        s = scenarios.load(scenario)
-        for suffix, pick in (("", lambda c: c.gains == "default"),
-                             ("-paper", lambda c: c.gains != "default")):
-            chosen = {(c.controller if not suffix else c.label): r
-                      for c, r in by_config.items() if pick(c)}
-            if chosen:
-                t = next(iter(chosen.values())).time
-                path = plots.plot_runs(chosen, folder / f"{scenario}{suffix}.png",
-                                       title=f"{scenario}: {s.description}",
-                                       x_ref=(t, s.value_at("controller.x_ref", t)))
-                written.append((f"{scenario}, {'default' if not suffix else 'paper'} gains",
-                                path))
-    steps = [s for s in ("step-up", "step-down") if s in runs]
-    if steps:
-        written.append(("abs e on a log scale", _abs_error(runs, steps, folder / "abs-error.png")))
-    return written
-
-
-def _abs_error(runs, steps, path) -> Path:
-    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.plots set the Agg backend
-
-    from orchestrator.plots import COLOURS
-
-    fig, axes = plt.subplots(len(steps), 1, sharex=True, figsize=(8, 3.2 * len(steps)),
-                             constrained_layout=True, squeeze=False)
-    for ax, scenario in zip(axes[:, 0], steps):
-        drawn = set()
-        for i, (c, r) in enumerate(runs[scenario].items()):
-            if id(r.data) in drawn:  # a gain set equal to another one: the same run
-                continue
-            drawn.add(id(r.data))
-            e = np.abs(r["plant.x"] - r["controller.x_d"])
-            ax.semilogy(r.time, np.maximum(e, 1e-12) * 1e6, lw=1, label=c.label,
-                        color=COLOURS.get(c.controller) if c.gains == "default" else f"C{i + 3}")
-        ax.axhline(1.0, color="k", ls=":", lw=1, label="1 um")
-        ax.axvline(SETTLE_BY[scenario], color="k", ls="--", lw=0.8)
-        ax.set_ylim(1e-5, 1e4)
-        ax.set_ylabel("abs e [um]")
-        ax.set_title(f"{scenario}: abs(x - x_d), paper's settle time dashed")
-        ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize="x-small", ncol=2, loc="upper right")
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 # ---- the account --------------------------------------------------------------------------
@@ -314,17 +291,30 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    f"{fmt_um(PAPER['backstepping']['steady'][1])} um), where "
                    "the command falls into the dead band while the pressure holds against "
                    "static friction.")
-    m, ml = rep.get(Config("adaptive", "default"), up), rep.get(Config("adaptive", "default"), load)
+    m = rep.get(Config("adaptive", "default"), up)
+    ml = rep.get(Config("adaptive", "default", "gauss-seidel", "realistic"), load)
     if m is not None:
         out.append(f"- **Our adaptive numbers are not a confirmation of the paper's.** Its "
                    f"{fmt_um(m['peak_abs_e_m'])} um peak (paper: {fmt_um(PAPER['adaptive']['peak'][0])}"
                    " um) is a simulation with "
                    "exact, noise-free sensors and a 4th-order prefiltered reference that the "
                    "controller differentiates exactly; the paper's are from a test rig. The "
-                   "default gain set also adds what the paper lacks (derived in "
-                   f"{cite('fmu_controller/adaptive.py')}): a load estimate, dead-band "
-                   "learning from the measured flow, kappa = "
-                   f"{gain_set('adaptive', 'default')['kappa']:g}.")
+                   "default is not the paper's full-state law but its model run along the "
+                   "shaped reference (feedforward) with position feedback, the dead band learned "
+                   f"from the measured volume ({cite('fmu_controller/adaptive.py')}).")
+    c = Config("adaptive", "full_state", "gauss-seidel", "realistic")
+    mf, mj = rep.get(c, up), rep.get(Config("adaptive", "full_state", "jacobi"), up)
+    if mf is not None:
+        text = (f"- **Why the default changed.** The paper's full-state law tuned on "
+                f"ideal sensors (gain set full_state, the previous default) peaks at "
+                f"{fmt_um(mf['peak_abs_e_m'])} um with the realistic sensors and its drive's "
+                f"standard deviation at rest is {fmt_mv(mf['drive_std_V'])} mV: it feeds the "
+                "measured velocity (an encoder difference) and pressure back through its "
+                "z2-z3 pair near 1500 rad/s")
+        if mj is not None:
+            text += (f"; in a Jacobi master at its Gauss-Seidel setting it peaks at "
+                     f"{fmt_um(mj['peak_abs_e_m'])} um (limit cycle {yes(mj['limit_cycle'])})")
+        out.append(text + ".")
     if ml is not None:
         from orchestrator import scenario as scenarios
 
@@ -334,7 +324,8 @@ def account(rep: Report, nominal: dict) -> list[str]:
         out.append(f"- **The load step has a physical floor.** {F_load / 1e3:g} kN on the oil "
                    f"column ({k_oil:.3g} N/m) is {fmt_um(F_load / k_oil)} um of static compression, "
                    "and the step rings the lightly damped oil-column mode within about one "
-                   "sample, before a sampled controller can act; the adaptive controller peaks at "
+                   "sample, before a sampled controller can act; the adaptive controller "
+                   "(realistic sensors, Gauss-Seidel) peaks at "
                    f"{fmt_um(ml['load_peak_abs_e_m'])} um, "
                    f"{ml['load_peak_abs_e_m'] * k_oil / F_load:.3g} times that. The paper shows "
                    "no load case.")
@@ -344,6 +335,45 @@ def account(rep: Report, nominal: dict) -> list[str]:
                    "t_k, so the plant applies the command one step later).** Step-up: " + "; ".join(
                        f"{c.label}: peak {fmt_um(m['peak_abs_e_m'])} um, limit cycle "
                        f"{yes(m['limit_cycle'])}" for c, m in jac if m is not None) + ".")
+    return out + [""]
+
+
+def estimates_text(rep: Report) -> list[str]:
+    """What the minute of steps shows: the range of each estimate, against its truth."""
+    from fmu_plant import physics
+
+    out = []
+    for (c, k), outcome in rep.results.items():
+        if k.scenario != "steps-60s" or "data" not in outcome:
+            continue
+        names, data = outcome["names"], outcome["data"]
+
+        def col(name):
+            return data[:, names.index(f"controller.{name}")]
+
+        f = dict(k.factors).get("break points", 1.0)
+        b_r = col("theta2_hat") / col("theta1_hat")
+        b_l = col("theta4_hat") / col("theta3_hat")
+        t = data[:, 0]
+        last = t >= t[-1] - 10.0
+        out.append(f"- {c.label}, {k.label}: b_r estimate {b_r[0]:.3g} -> {b_r[-1]:.3g} V "
+                   f"(plant {physics.DEFAULTS['b_r'] * f:.3g}; over the last 10 s "
+                   f"{b_r[last].min():.3g}..{b_r[last].max():.3g}), b_l estimate "
+                   f"{b_l[0]:.3g} -> {b_l[-1]:.3g} V (plant {physics.DEFAULTS['b_l'] * f:.3g}); "
+                   f"slopes m_r {col('theta1_hat').min():.3g}..{col('theta1_hat').max():.3g}, "
+                   f"m_l {col('theta3_hat').min():.3g}..{col('theta3_hat').max():.3g} "
+                   f"(projection: x{gain_set('adaptive', 'default')['proj_ratio']:g}); "
+                   f"F_load_hat {col('F_load_hat').min() / 1e3:.3g}..."
+                   f"{col('F_load_hat').max() / 1e3:.3g} kN.")
+    if out:
+        out.append("- The paper's Lyapunov adaptation gains (delta0..2, gamma1..4, Gamma) stay 0 "
+                   "in the default: its laws act on z2 and z3, the velocity and pressure errors "
+                   "of the full-state law, which the default does not feed back (noise); in SI "
+                   "their regressors are so small that useful rates need gains of order 1e21 "
+                   "(fmu_controller/adaptive_full_state.py). What adapts is the dead band, "
+                   "learned from the measured delivered volume over 50 ms windows with a dead "
+                   "zone of 0.05 V in the adaptation: noise alone does not move it "
+                   "(fmu_controller/adaptive.py, step 5).")
     return out + [""]
 
 
@@ -366,7 +396,9 @@ def _header(argv, wall: float, n_runs: int) -> list[str]:
             "re-run the command.", "",
             "Every run goes through the FMUs with the project's master (orchestrator.system, "
             "the path of `agc-cosim compare`), 1 ms communication step, Gauss-Seidel coupling "
-            "unless the configuration says jacobi. e = x - x_d, both from the same recorded row "
+            "(controller first) unless the configuration says plant-first or jacobi, ideal "
+            "sensors unless it says realistic sensors. e = x - x_d with the true x, both from "
+            "the same recorded row "
             "(x_d: the controller's shaped reference); um = micrometre. Configuration = "
             "controller / gain set (fmu_controller.*.GAIN_SETS).", ""]
 
@@ -376,17 +408,23 @@ def _method() -> list[str]:
             f"- peak abs e: max abs(e) over the run (before the load step in load-step); "
             f"settled from: the first sample after which abs(e) < {fmt_um(TOL)} um to the end "
             "(0.000: it never reached 1 um; never: it is outside at the end).",
-            f"- v chatter: RMS of v minus its centred {CHATTER_WINDOW * 1e3:g} ms moving average over the "
-            f"last {CHATTER_SPAN:g} s of the run, with the reference at rest (load-step: before "
-            f"the load, and from {LOAD_RECOVERY:g} s after it to the end); below {fmt_mv(CHATTER_MAX)} mV (2 % of the "
-            "dead band) the command is smooth.",
+            "- drive std at rest: the standard deviation of v over the last second of the run "
+            "(load-step: the second before the load); with sensor noise this is the drive's "
+            "noise. (The chattering measure of `agc-cosim run`, RMS of v about its centred "
+            f"{CHATTER_WINDOW * 1e3:g} ms moving average over the last {CHATTER_SPAN:g} s, is "
+            "in the CSVs' metrics.)",
             f"- limit cycle: in the last {LC_WINDOW:g} s (at least {LC_MIN_SAMPLES} samples, "
             "with the reference at rest), e swings by more than 2 um or v by more than "
             f"{fmt_mv(LC_V_PP)} mV peak to peak, with at least {LC_CHANGES} sign changes about "
             "the mean, not decaying (the second half swings at least half as much as the "
             f"first) and periodic (normalised autocorrelation above {LC_PERIODIC:g} at some "
             "lag, which noise does not reach); a steady offset is not a cycle "
-            "(orchestrator.metrics.limit_cycle).",
+            "(orchestrator.metrics.limit_cycle, the score `agc-cosim run` prints too).",
+            "- sine: RMS of e after the first second of the 2 Hz, 0.2 mm sine set-point.",
+            "- masters: the project's fmpy master in Gauss-Seidel (controller, then plant), "
+            "Gauss-Seidel with the plant first, and Jacobi (every FMU from the outputs at t_k, "
+            "as libcosim and ecos run them; tests/test_interop_libcosim.py and "
+            "tests/test_interop_ecos_targets.py hold those tools to this master's trajectory).",
             "- model error: the plant alone changed (`--set plant.NAME=...`), the controller keeps "
             "the nominal values. Each group alone at both extremes (friction = sigma0, sigma1, "
             "sigma2, F_c, F_s x1.3 / x0.7; break points b_r, b_l x1.3 / x0.7; slopes m_r, m_l "
@@ -395,17 +433,16 @@ def _method() -> list[str]:
 
 
 def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir=None,
-             jobs=1, argv=()) -> dict:
-    """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome})."""
-    from fmpy import read_model_description
+             jobs=1, argv=(), sensors=None) -> dict:
+    """Run the plan, write ``output`` and the figures; the results ({(Config, Case): outcome}).
 
+    ``sensors``: only the runs with this sensor set ("ideal" or "realistic"); default both.
+    """
     from orchestrator.sampling import nominal_values
 
     start = time.perf_counter()
     ctrl = fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu"
-    has_delay = any(v.name == "sample_delay"
-                    for v in read_model_description(str(ctrl)).modelVariables)
-    runs = plan(quick, has_delay)
+    runs = [r for r in plan(quick) if sensors is None or r[0].sensors == sensors]
     results = run_all(runs, fmu_dir, csv_dir, jobs)
     rep = Report(results)
     figs = figures(results, figure_dir)
@@ -413,21 +450,40 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
     n = len({id(v) for v in results.values()})
     rel = Path(os.path.relpath(figure_dir, output.parent))
     errors_by = [c for c in rep.configs if rep.cases(c, "model error")]
-    lines = _header(argv, wall, n) + ["## Targets of issue 7", ""] + rep.summary() + [
-        "## Nominal plant: the paper's Section 4 beside ours", "",
-        "The paper's columns are its Figures 5 and 6 (an experimental rig, its own gains); t is "
-        "the time of the paper's steady-state statement (adaptive: < 1 um from t).", ""] \
+    lead = Config("adaptive", "default", "gauss-seidel", "realistic")
+    estimates = [(t, p) for t, p in figs if p.name == "estimates.png"]
+    lines = _header(argv, wall, n) + [
+        "## Issue 12's targets with realistic sensors, in every master", "",
+        "The adaptive controller at its defaults (nothing set for the master), the plant with "
+        "the realistic sensor set (fmu_plant.sensors: encoder 0.1 um with 0.05 um noise, "
+        "velocity from the encoder, 40 kPa pressure noise; seed 1: tests/test_control_targets.py "
+        "takes the worst of three seeds). Step: the worst of step-up and step-down; drive std: "
+        "the standard deviation of v over the last second at rest (before the load step); "
+        "model errors: the 48 cases below, inside 1 um by 2.5 s, no limit cycle, drive std "
+        f"<= {fmt_mv(DRIVE_STD_MAX)} mV. With the plant stepping first the controller samples "
+        "the plant at t_k+1 on its clock's t_k: it cannot tell this master from the other "
+        "Gauss-Seidel order (the same flow follows the same command), so its shaped reference "
+        "is one sample late against the plant, which is the step peak of about 1.1 um there.",
+        ""] + rep.targets("realistic") + [
+        "### Beside the PID and backstepping, same sensors, same masters", ""] \
+        + rep.against_pid("realistic") + [
+        "## The same with ideal sensors", ""] + rep.targets("ideal") + rep.against_pid("ideal")
+    lines += ["## The estimates over time", ""] + [
+        f"![{t}]({(rel / p.name).as_posix()})" + "\n" for t, p in estimates] + estimates_text(rep)
+    lines += ["## Nominal plant: the paper's Section 4 beside ours", "",
+              "Ideal sensors, Gauss-Seidel. The paper's columns are its Figures 5 and 6 (an "
+              "experimental rig, its own gains); t is the time of the paper's steady-state "
+              "statement (adaptive: < 1 um from t).", ""] \
         + rep.nominal() + ["## Model error", ""] + rep.model_summary()
     for c in errors_by:
         body = [f"### {c.label}", ""] + rep.model_cases(c)
-        lines += body if c == Config("adaptive", "default") else (
+        lines += body if (c.controller, c.gains, c.sensors) == (lead.controller, lead.gains,
+                                                                 lead.sensors) else (
             ["<details><summary>" + c.label + ": every case</summary>", ""] + body[2:]
             + ["</details>", ""])
     lines += ["## Rolling load (load-step: 0.5 mm step, 200 kN at 2.5 s)", ""] + rep.load()
-    if not has_delay:
-        lines += ["The controller FMU has no sample_delay parameter: no Jacobi case.", ""]
     lines += ["## Figures", ""] + [f"![{title}]({(rel / p.name).as_posix()})" + "\n"
-                                    for title, p in figs]
+                                    for title, p in figs if p.name != "estimates.png"]
     lines += ["## Where the paper's numbers could not be reproduced, and why", ""] \
         + account(rep, nominal_values(fmu_dir / f"{builder.PLANT}.fmu", ctrl)) + _method()
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -439,9 +495,13 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
 
 @command("report", "run every case and write the control-performance report (docs/results.md)")
 def _report(args):
+    if args.sensors not in (None, "ideal", "realistic"):
+        raise CosimError(f"--sensors {args.sensors!r}: the report has ideal and realistic runs")
     fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
-    argv = ["report"] + (["--quick"] if args.quick else [])
-    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv)
+    argv = ["report"] + (["--quick"] if args.quick else []) + (
+        ["--sensors", args.sensors] if args.sensors else [])
+    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv,
+             args.sensors)
 
 
 @_report.configure
@@ -451,6 +511,9 @@ def _(parser):
     parser.add_argument("--output", type=Path, default=Path("docs/results.md"))
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
     parser.add_argument("--quick", action="store_true", help="a small subset (tests)")
+    parser.add_argument("--sensors", default=None, metavar="SET",
+                        help="only the runs with this sensor set: ideal or realistic (default: "
+                             "both, realistic first)")
     parser.add_argument("--csv-dir", type=Path, default=None,
                         help="also write every run's recording as CSV here")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),

@@ -6,7 +6,12 @@ A scenario file holds::
      "stop_time": 3.0, "step_size": 0.001,
      "start_values": {"plant": {"x_start": 0.0005}},          # per instance, before init
      "inputs": {"controller.x_ref": 0.0005},                  # input values before init
-     "events": [{"time": 0.0, "variable": "controller.x_ref", "value": 0.0}]}
+     "events": [{"time": 0.0, "variable": "controller.x_ref", "value": 0.0}],
+     "sensors": "realistic",                                  # optional, default ideal
+     "sines": [{"variable": "controller.x_ref", "amplitude": 2e-4, "frequency": 2.0}]}
+
+``sines`` (optional) drive an input with ``amplitude sin(2 pi frequency t)`` [SI, Hz], set
+before every step (System.run's ``input_functions``), instead of events.
 
 Input values apply before initialisation (the controller's prefilter starts at rest on them);
 an event at ``t`` applies before the doStep that starts at ``t``, so a step at ``t = 0`` is
@@ -23,7 +28,8 @@ from orchestrator.fmi import CosimError, check_finite, close_matches
 from orchestrator.system import System, check_grid, require_component, split_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events"}
+KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors",
+        "sines"}
 
 
 @dataclass
@@ -44,6 +50,8 @@ class Scenario:
     start_values: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
+    sensors: str | None = None     # a set of fmu_plant.sensors.SENSOR_SETS; None: ideal
+    sines: dict = field(default_factory=dict)     # {variable: (amplitude, frequency [Hz])}
 
     @classmethod
     def from_dict(cls, name: str, data) -> "Scenario":
@@ -94,15 +102,40 @@ class Scenario:
                 split_name(qualified)
             except CosimError as error:
                 raise CosimError(f"{where}: {error}") from None
+        sensors = data.get("sensors")
+        if sensors is not None:
+            from fmu_plant.sensors import SENSOR_SETS
+
+            if sensors not in SENSOR_SETS:
+                raise CosimError(f"{where}: sensors {sensors!r} is not one of "
+                                 f"{', '.join(SENSOR_SETS)}")
+        raw_sines = data.get("sines", [])
+        if not isinstance(raw_sines, list):
+            raise CosimError(f"{where}: sines must be a list, not {_json_type(raw_sines)}")
+        sines = {}
+        for k, w in enumerate(raw_sines):
+            if not isinstance(w, dict) or set(w) != {"variable", "amplitude", "frequency"}:
+                raise CosimError(f"{where}: sine {k} must be an object with exactly variable, "
+                                 f"amplitude and frequency; got {json.dumps(w)[:80]}")
+            sines[str(w["variable"])] = (check_finite(f"{where}: sine {k} amplitude",
+                                                      w["amplitude"]),
+                                         check_finite(f"{where}: sine {k} frequency",
+                                                      w["frequency"]))
+        for qualified in sines:
+            split_name(qualified)
         return cls(name=name, description=str(data.get("description", "")),
                    stop_time=stop_time, step_size=step_size, start_values=start_values,
-                   inputs=inputs, events=sorted(events, key=lambda e: e.time))
+                   inputs=inputs, events=sorted(events, key=lambda e: e.time),
+                   sensors=sensors, sines=sines)
 
     def value_at(self, variable: str, t):
         """The scenario's value of ``variable`` at the times ``t`` (after the events at t)."""
         import numpy as np
 
         t = np.asarray(t, dtype=float)
+        if variable in self.sines:
+            amplitude, frequency = self.sines[variable]
+            return amplitude * np.sin(2.0 * np.pi * frequency * t)
         out = np.full(t.shape, self.inputs.get(variable, math.nan))
         for event in self.events:
             if event.variable == variable:
@@ -133,6 +166,9 @@ class Scenario:
         """
         system = self.configured(system)
         meta = dict(scenario=self.name, **options.pop("meta", {}))
+        if self.sines:
+            options.setdefault("input_functions", {}).update(
+                {variable: _sine(a, f) for variable, (a, f) in self.sines.items()})
         return system.run(stop_time if stop_time is not None else self.stop_time,
                           step_size if step_size is not None else self.step_size,
                           inputs=self.inputs,
@@ -149,6 +185,10 @@ def _mapping(value, where: str) -> dict:
     if not isinstance(value, dict):
         raise CosimError(f"{where} must be an object, not {_json_type(value)}")
     return dict(value)
+
+
+def _sine(amplitude: float, frequency: float):
+    return lambda t: amplitude * math.sin(2.0 * math.pi * frequency * t)
 
 
 def scenario_names() -> list[str]:

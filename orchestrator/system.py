@@ -8,9 +8,10 @@ Timing and coupling convention (``h`` the communication step, ``t_k = t_0 + k*h`
 * Start values (including input start values, e.g. a scenario's initial ``x_ref``) are set
   right after instantiation, before initialisation, so a component initialises on them.
 * Initialisation: every component enters initialization mode; they leave it in the reverse
-  coupling order (the plant, then the controller), each after its connected inputs were set
-  from its sources' outputs (initialised sources give their initial outputs). So the controller
-  starts from the plant's measured initial state.
+  order they were added (the plant, then the controller), whatever the coupling order, each
+  after its connected inputs were set from its sources' outputs (initialised sources give their
+  initial outputs). So the controller starts from the plant's measured initial state, also
+  when the plant steps first.
 * Row 0 of the recording is ``t_0`` after initialisation.
 * Step ``k`` (from ``t_k`` to ``t_k+1``): first the events at ``t_k`` apply (an event at ``t``
   acts before the doStep that starts at ``t``: a step "at t = 0" gives ``x_ref(0-)`` at
@@ -51,9 +52,10 @@ from orchestrator.results import Result
 COUPLINGS = ("gauss-seidel", "jacobi")
 #: more communication steps than this in one run is a typo (1e9 steps take days), refused
 MAX_STEPS = 1e9
-#: the project's closed loop: plant output -> controller input and back
-AGC_WIRING = (("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
-              ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v"))
+#: the project's closed loop: the plant's measured outputs (fmu_plant.sensors; ideal by
+#: default) -> controller inputs, and the command back
+AGC_WIRING = (("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
+              ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v"))
 
 
 @dataclass
@@ -290,7 +292,7 @@ class _Plan:
                 if inst == name:
                     fmu.set(var, value)
             fmu.setup(t0, stop_time)
-        for name in reversed(self.order):
+        for name in reversed(list(self.system.components)):
             fmu = self.fmus[name]
             for source, target in self.system.connections:
                 t_inst, t_var = split_name(target)

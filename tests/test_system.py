@@ -61,6 +61,9 @@ def test_initial_state_and_initialisation_order(loop):
     assert r.time[0] == 0.0 and r["plant.x"][0] == 1e-4
     assert r["controller.x_d"][0] == 3e-4        # input start values apply before initialisation
     assert r["controller.e"][0] == pytest.approx(1e-4 - 3e-4)  # controller saw the plant's x(0)
+    # the plant stepped first: the controller is still initialised from the plant's x(0)
+    r = run(loop, inputs={"controller.x_ref": 3e-4}, events=[], order=["plant", "controller"])
+    assert r["controller.e"][0] == pytest.approx(1e-4 - 3e-4)
 
 
 def test_event_applies_before_the_step_that_starts_at_its_time(loop):
@@ -162,8 +165,8 @@ def test_bad_order_and_coupling(loop):
 
 
 def test_wiring_is_the_contract():
-    assert set(AGC_WIRING) == {("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
-                               ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v")}
+    assert set(AGC_WIRING) == {("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
+                               ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v")}
 
 
 def test_progress_bar_draws_only_after_a_second(capsys):
@@ -181,9 +184,9 @@ def test_record_a_subset(loop):
     full = run(loop)
     part = run(loop, record=["controller.x_d"])
     # the requested output and every connected one, nothing else
-    assert part.names == ["time", "controller.v", "controller.x_d", "plant.x", "plant.xdot",
-                          "plant.p_L"]
-    np.testing.assert_array_equal(part["plant.x"], full["plant.x"])
+    assert part.names == ["time", "controller.v", "controller.x_d", "plant.x_m", "plant.xdot_m",
+                          "plant.p_L_m"]
+    np.testing.assert_array_equal(part["plant.x_m"], full["plant.x"])   # ideal sensors
     with pytest.raises(CosimError, match="did you mean x_d"):
         run(loop, record=["controller.xd"])
 
