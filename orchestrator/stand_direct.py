@@ -73,7 +73,8 @@ def simulate(x_ref, duration, stand_params, coupling="stand-first", dt=1e-3, exc
                 load = (solved["F"], 0.0, 0.0)
             try:
                 state = physics.advance(state, (ctrl.v,) + load, exchange, plant_p)
-            except OverflowError:  # diverged (the lagged coupling): stop the record here
+            except (OverflowError, physics.StepRefused):  # diverged (the lagged coupling):
+                # the plant refuses a step beyond its work bound; stop the record here
                 return np.array(times), np.array(xs), np.array(forces)
             if coupling in ("plant-first", "jacobi", "lagged"):
                 solved = stand.roll_dict(state[0], s_next, stand_params, profile, solved["F"])
