@@ -33,6 +33,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common.variables import Var, domain_error
+from fmu_common.model_core import describe as describe_core
 from fmu_common.units import unit_definitions
 from fmu_common.pythonfmu_workarounds import pin_interpreter_state, restore_script_globals
 
@@ -70,6 +71,7 @@ class GuardedSlave(Fmi2Slave):
         # and its fmi2FreeInstance can crash on a message still queued. Told at the first call.
         self._startup_warning = (f"pythonfmu exit-crash workaround not applied ({problem}): "
                                  "this process may crash at exit") if problem else ""
+        self._startup_info = describe_core(self.resources)  # which model core: compiled?
         self._mode = "instantiated"
         self._time = 0.0
         self._failure = ""          # once set, every doStep is refused with this message
@@ -130,6 +132,9 @@ class GuardedSlave(Fmi2Slave):
         if self._startup_warning:
             self.log_warning(self._startup_warning)
             self._startup_warning = ""
+        if self._startup_info:
+            self.log(self._startup_info)
+            self._startup_info = ""
         if self._mode in allowed:
             return True
         self.log_error(f"{call} is not allowed in mode '{self._mode}' (allowed in: "

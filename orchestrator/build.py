@@ -35,29 +35,42 @@ OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
 log = logging.getLogger(__name__)
 
 
-def build_fmu(name: str, out: Path | str = "dist") -> Path:
-    """Build the FMU ``name`` (a key of :data:`FMUS`) into the folder ``out``; its path."""
+def build_fmu(name: str, out: Path | str = "dist", core=None) -> Path:
+    """Build the FMU ``name`` (a key of :data:`FMUS`) into the folder ``out``; its path.
+
+    ``core`` is the :class:`orchestrator.compile_core.Core` of this build (what it compiles is
+    shared by the FMUs built with it); by default one for this FMU alone, compiled if it can be.
+    """
     from pythonfmu import FmuBuilder
+
+    from orchestrator.compile_core import Core
 
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
     script, packages = FMUS[name]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    project_files = [ROOT / p for p in packages]
     if str(ROOT) not in sys.path:  # the builder imports the script to write its XML
         sys.path.insert(0, str(ROOT))
-    with contextlib.redirect_stdout(io.StringIO()):
-        path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
-                                    project_files=project_files, **OPTIONS)
-    log.info("built %s", path)
+    with contextlib.ExitStack() as stack:
+        if core is None:
+            core = stack.enter_context(Core())
+        # the packages as copied (with their compiled modules) into a temporary folder
+        project_files = core.project_files(name, [ROOT / p for p in packages],
+                                           [ROOT / s for s, _ in FMUS.values()])
+        with contextlib.redirect_stdout(io.StringIO()):
+            path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
+                                        project_files=project_files, **OPTIONS)
+        log.info("built %s: %s", path, core.summary(name))
     return Path(path)
 
 
 def sources(name: str) -> list[Path]:
-    """The files the FMU ``name`` is built from: its script and its bundled packages' modules."""
+    """The files the FMU ``name`` is built from: its script and its bundled packages' modules
+    (and their ``.pxd`` type declarations, which the compiled core is built with)."""
     script, packages = FMUS[name]
-    return [ROOT / script] + [f for p in packages for f in sorted((ROOT / p).glob("*.py"))]
+    return [ROOT / script] + [f for p in packages for pattern in ("*.py", "*.pxd")
+                              for f in sorted((ROOT / p).glob(pattern))]
 
 
 def is_stale(name: str, out: Path | str) -> bool:
@@ -69,6 +82,11 @@ def is_stale(name: str, out: Path | str) -> bool:
     return any(source.stat().st_mtime > built for source in sources(name))
 
 
-def build_all(out: Path | str = "dist", names=None) -> list[Path]:
-    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out``."""
-    return [build_fmu(name, out) for name in (names or FMUS)]
+def build_all(out: Path | str = "dist", names=None, core=None) -> list[Path]:
+    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out``, with one ``core``
+    (:func:`build_fmu`; by default compiled if it can be)."""
+    from orchestrator.compile_core import Core
+
+    with contextlib.ExitStack() as stack:
+        core = core or stack.enter_context(Core())
+        return [build_fmu(name, out, core) for name in (names or FMUS)]

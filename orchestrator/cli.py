@@ -181,18 +181,33 @@ def _experiment_arguments(parser):
 # ---- subcommands ----------------------------------------------------------------------------
 @command("build", "build AgcPlant.fmu and the three controller FMUs")
 def _build(args):
+    from orchestrator.compile_core import Core
+
     start = time.perf_counter()
-    try:
-        paths = builder.build_all(args.out)
-    except Exception as error:  # noqa: BLE001
-        raise CosimError(f"build failed: {error}") from error
-    for path in paths:
-        print(path)
+    with Core(pure_python=args.pure_python) as core:
+        if core.reason and not args.pure_python:
+            print(f"no compiled core ({core.reason}): building pure-Python FMUs",
+                  file=sys.stderr)
+        try:
+            paths = builder.build_all(args.out, core=core)
+        except Exception as error:  # noqa: BLE001
+            raise CosimError(f"build failed: {error}") from error
+        for path in paths:
+            print(path)
+            print(f"{path.name}: {core.summary(path.stem)}", file=sys.stderr)
+            for warning in core.warnings(path.stem):
+                print(f"warning: {path.name}: {warning}", file=sys.stderr)
     print(f"built {len(paths)} FMUs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
 
-_build.configure(lambda p: p.add_argument("--out", type=Path, default=DEFAULT_FMUS,
-                                          help=f"output folder (default {DEFAULT_FMUS}/)"))
+def _build_options(parser):
+    parser.add_argument("--out", type=Path, default=DEFAULT_FMUS,
+                        help=f"output folder (default {DEFAULT_FMUS}/)")
+    parser.add_argument("--pure-python", action="store_true",
+                        help="bundle the model as Python source only, even with a C compiler")
+
+
+_build.configure(_build_options)
 
 
 @command("run", "run one scenario with one controller")

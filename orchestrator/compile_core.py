@@ -1,0 +1,288 @@
+"""The compiled model core: each FMU's model modules compiled by Cython from their own ``.py``.
+
+Cython compiles a plain ``.py`` file in its pure-Python mode, so the source stays the one source
+and the fallback: :class:`Core` copies an FMU's bundled packages into a temporary folder (never
+the source tree), compiles each module of :data:`COMPILED_PACKAGES` to an extension module and puts
+it next to its ``.py``. Python's import system prefers an extension module whose file name
+carries its own ABI tag (``physics.cpython-311-x86_64-linux-gnu.so``) and ignores one of another
+Python version or platform, where the ``.py`` beside it is imported instead: the FMU needs
+nothing at run time that it did not need before.
+
+Speed comes from types, and the ``.py`` files carry none: a module may have a ``.pxd`` beside
+it (Cython's "augmenting .pxd") that declares the C types of its hot functions' arguments and
+locals. A ``.pxd`` goes stale when its module changes (a renamed local, a new argument): then
+that module fails to compile, or its compiled form fails the import check, and it is bundled as
+pure Python with a warning naming it and the first line of the error; the other modules stay
+compiled. Which modules are compiled, and why not the others, is recorded in each FMU
+(:data:`MANIFEST`) and logged by the FMU at its first call (:mod:`fmu_common.model_core`).
+
+Bit-exact arithmetic: C doubles on x86-64 are IEEE binary64 like Python floats; ``-ffp-contract
+=off`` forbids fused multiply-add, which rounds once where Python rounds twice, and nothing here
+enables ``-ffast-math``. ``math.exp``, ``**`` and the rest call the same libm as CPython.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: The packages whose modules are the model core (plant physics, controller laws, prefilter, the
+#: controller slave glue); all their modules are compiled but ``__init__`` and the FMU scripts.
+#: ``fmu_common`` (the FMI layer) is not: its pythonfmu workaround reads the caller's frame in
+#: ``__init_subclass__``, and a compiled function has no frame.
+COMPILED_PACKAGES = ("fmu_plant", "fmu_controller")
+#: Cython directives: Python semantics kept (division by zero raises, no wrap-around indexing
+#: change, ``**`` of C doubles as Python's float power); speed from the types of the ``.pxd``.
+DIRECTIVES = {"language_level": 3, "binding": True, "embedsignature": True,
+              "cdivision": False, "infer_types": None}
+#: No fused multiply-add and no fast-math: the compiled core rounds as CPython does.
+CFLAGS = ["-O2", "-g0", "-ffp-contract=off", "-fno-fast-math", "-Wno-unused-function",
+          "-Wno-unreachable-code"]
+#: The file each FMU carries in ``resources/``: what was compiled, what fell back and why.
+MANIFEST = "model_core.json"
+#: Seconds one module may take to compile (a hung compiler falls back instead of hanging)
+TIMEOUT = 300
+
+
+@dataclass
+class StagedPackage:
+    """A package copied for bundling: ``path`` holds its ``.py`` files and its extensions."""
+
+    name: str
+    path: Path
+    compiled: dict = field(default_factory=dict)   # module -> extension file name
+    fallback: dict = field(default_factory=dict)   # module -> why it is pure Python
+
+
+def compiler_problem() -> str:
+    """Why no compiled core can be built here (no Cython, no Python headers, no C compiler), or
+    ``""`` when it can."""
+    try:
+        import Cython  # noqa: F401 - a build-time dependency only
+    except ImportError:
+        return "Cython is not installed"
+    include = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    if not include.is_file():
+        return f"no Python headers ({include} missing)"
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(os.environ.get("CC", compiler).split()[0]) is None:
+        return f"no C compiler ({compiler!r} not found)"
+    return ""
+
+
+def modules(package_dir: Path, scripts=()) -> list[Path]:
+    """The modules of ``package_dir`` to compile: every ``.py`` but ``__init__`` and ``scripts``
+    (an FMU script must stay source: the pythonfmu binary reads and re-executes its text)."""
+    skip = {Path(s).name for s in scripts} | {"__init__.py"}
+    return [f for f in sorted(package_dir.glob("*.py")) if f.name not in skip]
+
+
+class Core:
+    """The model core of one build of several FMUs: each package staged (and compiled) once.
+
+    ``pure_python`` forces the fallback; otherwise the core is compiled when
+    :func:`compiler_problem` finds nothing missing. Compiled packages are cached for the life of
+    the process (keyed by the content of their ``.py`` and ``.pxd`` files), so that a test
+    session or a benchmark compiles each package once.
+    """
+
+    def __init__(self, pure_python: bool = False):
+        self.reason = "--pure-python" if pure_python else compiler_problem()
+        self.compile = not self.reason
+        self._dir = tempfile.TemporaryDirectory(prefix="agc-core-")
+        self._packages: dict[str, list[StagedPackage]] = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        self._dir.cleanup()
+
+    def project_files(self, name: str, packages, scripts) -> list[Path]:
+        """The folders and the :data:`MANIFEST` to bundle into the FMU ``name`` in place of its
+        source ``packages``; ``scripts`` are every FMU script (never compiled)."""
+        staged = [_staged(Path(p), scripts, self.compile, self.reason) for p in packages]
+        self._packages[name] = staged
+        folder = Path(self._dir.name) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        return [p.path for p in staged] + [write_manifest(staged, folder / MANIFEST)]
+
+    def summary(self, name: str) -> str:
+        """Which core the FMU ``name`` got, in a few words."""
+        return summary(self._packages[name])
+
+    def warnings(self, name: str) -> list[str]:
+        """One line for each module of ``name`` that could have been compiled and was not,
+        because compiling or loading it failed (not for ``--pure-python`` or a missing compiler)."""
+        return [f"{module} stays pure Python: {why}" for p in self._packages[name]
+                for module, why in sorted(p.fallback.items()) if why != self.reason]
+
+
+def write_manifest(staged: list[StagedPackage], path: Path) -> Path:
+    """Write the FMU's :data:`MANIFEST` (read by :mod:`fmu_common.model_core` in the FMU)."""
+    compiled = {m: f for p in staged for m, f in p.compiled.items()}
+    cython = None
+    if compiled:
+        import Cython
+        cython = Cython.__version__
+    record = {"python": sys.implementation.cache_tag, "platform": sysconfig.get_platform(),
+              "cython": cython, "compiled": compiled,
+              "fallback": {m: r for p in staged for m, r in p.fallback.items()}}
+    Path(path).write_text(json.dumps(record, indent=1, sort_keys=True), encoding="utf-8")
+    return Path(path)
+
+
+def summary(staged: list[StagedPackage]) -> str:
+    """One line for the builder: which core an FMU got."""
+    compiled = sorted(m for p in staged for m in p.compiled)
+    fallback = {m: r for p in staged for m, r in p.fallback.items()}
+    if not fallback:
+        return f"compiled core ({len(compiled)} modules: {', '.join(compiled)})"
+    reasons = sorted(set(fallback.values()))
+    if not compiled:
+        return f"pure-Python core ({reasons[0]})" if len(reasons) == 1 else "pure-Python core"
+    return (f"partly compiled core ({len(compiled)} modules compiled; pure Python: "
+            f"{', '.join(sorted(fallback))})")
+
+
+#: (package, compiled?, content digest) -> StagedPackage, for the life of the process
+_CACHE: dict = {}
+_CACHE_DIR: list = []
+
+
+def _staged(package: Path, scripts, compile_core: bool, reason: str) -> StagedPackage:
+    """``package`` copied for bundling (its ``.py`` files, and its extensions when compiled),
+    from :data:`_CACHE` when its sources have not changed."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for f in sorted(package.glob("*.py")) + sorted(package.glob("*.pxd")):
+        digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    compiled = compile_core and package.name in COMPILED_PACKAGES
+    key = (package.resolve(), compiled, reason, digest.hexdigest())
+    if key in _CACHE and _CACHE[key].path.is_dir():
+        return _CACHE[key]
+    if not _CACHE_DIR:
+        _CACHE_DIR.append(tempfile.TemporaryDirectory(prefix="agc-core-cache-"))
+    build_dir = Path(_CACHE_DIR[0].name) / f"{package.name}-{digest.hexdigest()[:12]}-{compiled:d}"
+    target = build_dir / "bundle" / package.name
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    for f in sorted(package.glob("*.py")):
+        shutil.copy2(f, target)
+    entry = StagedPackage(package.name, target)
+    if package.name in COMPILED_PACKAGES:
+        todo = modules(package, scripts)
+        if compiled:
+            _compile_package(package, todo, build_dir, entry)
+        else:
+            entry.fallback = {f"{package.name}.{m.stem}": reason for m in todo}
+    _CACHE[key] = entry
+    return entry
+
+
+# ---- compiling ----------------------------------------------------------------------------
+def _compile_package(package: Path, todo: list[Path], build_dir: Path,
+                     entry: StagedPackage) -> None:
+    """Compile each module of ``todo`` (in parallel, each alone so that one failure costs only
+    that module), check that each extension imports, and record the result in ``entry``."""
+    work = build_dir / "work" / package.name
+    if work.exists():
+        shutil.rmtree(work)
+    shutil.copytree(package, work / package.name,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.c", "*.pyd"))
+    jobs = max(1, min(len(todo), os.cpu_count() or 1))
+    with ThreadPoolExecutor(jobs) as pool:
+        results = list(pool.map(lambda m: _compile_one(work, package.name, m.stem), todo))
+    for module, (extension, error) in zip(todo, results):
+        name = f"{package.name}.{module.stem}"
+        if extension is None:
+            entry.fallback[name] = f"compilation failed: {error}"
+            continue
+        shutil.copy2(extension, entry.path / extension.name)
+        entry.compiled[name] = extension.name
+    if entry.compiled:
+        for name, error in _import_check(entry).items():
+            (entry.path / entry.compiled.pop(name)).unlink()
+            entry.fallback[name] = f"compiled module did not import: {error}"
+
+
+def _compile_one(work: Path, package: str, module: str):
+    """``(extension path, None)``, or ``(None, first error line)``: Cython then the C compiler,
+    in a child process (distutils keeps global state; a crash costs only this module)."""
+    code = ("import sys; from orchestrator.compile_core import _build_extension; "
+            "_build_extension(*sys.argv[1:])")
+    temp = work / "temp" / module
+    try:
+        run = subprocess.run([sys.executable, "-c", code, str(work), package, module, str(temp)],
+                             capture_output=True, text=True, timeout=TIMEOUT,
+                             cwd=str(Path(__file__).resolve().parent.parent))
+    except subprocess.TimeoutExpired:
+        return None, f"timed out after {TIMEOUT} s"
+    found = sorted((work / package).glob(module + sysconfig.get_config_var("EXT_SUFFIX")))
+    if run.returncode == 0 and found:
+        return found[0], None
+    return None, _first_error(run.stdout + run.stderr)
+
+
+def _build_extension(work: str, package: str, module: str, temp: str) -> None:
+    """In the child process: cythonize ``package/module.py`` (with its ``.pxd`` if any) and
+    build the extension in place under ``work``."""
+    from Cython.Build import cythonize
+    from setuptools import Extension, setup
+
+    os.chdir(work)
+    extension = Extension(f"{package}.{module}", [f"{package}/{module}.py"],
+                          extra_compile_args=CFLAGS)
+    setup(name=f"{package}-{module}", script_args=["-q", "build_ext", "--inplace",
+                                                  "--build-temp", temp],
+          ext_modules=cythonize([extension], compiler_directives=DIRECTIVES, quiet=True,
+                                force=True))
+
+
+def _first_error(output: str) -> str:
+    """The line of a compiler's output that says what went wrong: Cython's ``file:line:col:
+    message``, else the C compiler's first ``error:``, else the last line."""
+    import re
+
+    lines = [line.strip() for line in output.splitlines() if line.strip()]
+    for pattern in (r"\.(py|pxd|pyx):\d+:\d+: ", r"\berror\b"):
+        found = [line for line in lines if re.search(pattern, line)]
+        if found:
+            return found[0][:300]
+    return (lines[-1] if lines else "no output")[:300]
+
+
+def _import_check(entry: StagedPackage) -> dict:
+    """``{module: error}`` for each compiled module of ``entry`` that does not import from the
+    bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
+    root = str(entry.path.parent)
+    project = str(Path(__file__).resolve().parent.parent)
+    code = ("import importlib, json, sys\n"
+            "sys.path[:0] = [sys.argv[1], sys.argv[2]]\n"
+            "bad = {}\n"
+            "for name in sys.argv[3:]:\n"
+            "    try:\n"
+            "        m = importlib.import_module(name)\n"
+            "        if m.__file__.endswith('.py'): bad[name] = 'imported its .py instead'\n"
+            "    except Exception as e:\n"
+            "        bad[name] = f'{type(e).__name__}: {e}'.splitlines()[0]\n"
+            "print(json.dumps(bad))\n")
+    with tempfile.TemporaryDirectory() as cwd:  # not the project folder: its packages first
+        run = subprocess.run([sys.executable, "-c", code, root, project, *entry.compiled],
+                             capture_output=True, text=True, timeout=TIMEOUT, cwd=cwd)
+    try:
+        return json.loads(run.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {name: _first_error(run.stderr) for name in entry.compiled}
