@@ -41,7 +41,7 @@ COMPILED_PACKAGES = ("fmu_plant", "fmu_controller")
 #: Cython directives: Python semantics kept (division by zero raises, no wrap-around indexing
 #: change, ``**`` of C doubles as Python's float power); speed from the types of the ``.pxd``.
 DIRECTIVES = {"language_level": 3, "binding": True, "embedsignature": True,
-              "cdivision": False, "infer_types": None}
+              "cdivision": False, "infer_types": None, "cpow": True}
 #: No fused multiply-add and no fast-math: the compiled core rounds as CPython does.
 CFLAGS = ["-O2", "-g0", "-ffp-contract=off", "-fno-fast-math", "-Wno-unused-function",
           "-Wno-unreachable-code"]
@@ -71,8 +71,8 @@ def compiler_problem() -> str:
     include = Path(sysconfig.get_paths()["include"]) / "Python.h"
     if not include.is_file():
         return f"no Python headers ({include} missing)"
-    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
-    if shutil.which(os.environ.get("CC", compiler).split()[0]) is None:
+    compiler = (os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(compiler) is None:
         return f"no C compiler ({compiler!r} not found)"
     return ""
 
@@ -147,7 +147,7 @@ def summary(staged: list[StagedPackage]) -> str:
     compiled = sorted(m for p in staged for m in p.compiled)
     fallback = {m: r for p in staged for m, r in p.fallback.items()}
     if not fallback:
-        return f"compiled core ({len(compiled)} modules: {', '.join(compiled)})"
+        return f"compiled core ({len(compiled)} modules)"
     reasons = sorted(set(fallback.values()))
     if not compiled:
         return f"pure-Python core ({reasons[0]})" if len(reasons) == 1 else "pure-Python core"

@@ -12,22 +12,42 @@ ROOT = Path(__file__).resolve().parent.parent
 BUILD_ERRORS: dict[str, str] = {}
 
 
+def _build_every_fmu(out: Path, core, errors: dict) -> Path:
+    for name, (script, _) in build.FMUS.items():
+        if not (ROOT / script).is_file():
+            continue
+        try:
+            build.build_fmu(name, out, core)
+        except Exception as error:  # noqa: BLE001 - reported by require_fmu
+            errors[name] = f"{type(error).__name__}: {error}"
+    return out
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    """A folder with every FMU whose script exists (AgcPlant.fmu and the controllers).
+    """A folder with every FMU whose script exists (AgcPlant.fmu and the controllers), with the
+    compiled model core where a C compiler is found (``agc-cosim build``'s default), so that
+    every FMU test runs on the core users get; :func:`pure_fmu_dir` has the pure-Python ones.
 
     Controllers are written in parallel: one whose script is missing is left out, one that fails
     to build is left out with its error kept, so the other FMUs' tests still run. A test that
     needs a given FMU gets its path from :func:`require_fmu`.
     """
-    out = tmp_path_factory.mktemp("fmus")
-    for name, (script, _) in build.FMUS.items():
-        if not (ROOT / script).is_file():
-            continue
-        try:
-            build.build_fmu(name, out)
-        except Exception as error:  # noqa: BLE001 - reported by require_fmu
-            BUILD_ERRORS[name] = f"{type(error).__name__}: {error}"
+    from orchestrator.compile_core import Core
+
+    with Core() as core:
+        return _build_every_fmu(tmp_path_factory.mktemp("fmus"), core, BUILD_ERRORS)
+
+
+@pytest.fixture(scope="session")
+def pure_fmu_dir(tmp_path_factory) -> Path:
+    """The FMUs of :func:`fmu_dir` built with ``--pure-python`` (the fallback core)."""
+    from orchestrator.compile_core import Core
+
+    errors: dict = {}
+    with Core(pure_python=True) as core:
+        out = _build_every_fmu(tmp_path_factory.mktemp("pure_fmus"), core, errors)
+    assert not errors, errors
     return out
 
 

@@ -1,0 +1,87 @@
+"""A fresh process that runs the FMUs of one folder, for ``test_compile_core.py``.
+
+All FMUs in one process share its interpreter and so ``sys.modules``: whichever copy of
+``fmu_plant.physics`` is imported first (the test process's source tree, or an FMU's
+``resources/``) is the one every FMU of that process runs. So each core is run in a process of
+its own, where the FMUs are loaded before anything imports the project's packages:
+
+    python tests/core_child.py report|libcosim FMU_DIR OUT.npz
+
+loads the plant and the adaptive controller (their log kept), then runs the report's quick runs
+(``report``: ``orchestrator.report_cases.plan(quick=True)``) or each controller's loop in
+libcosim (``libcosim``), saves every recorded signal into ``OUT.npz`` and prints, as JSON, the
+file each model module was loaded from and the FMUs' first log messages.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent)]
+
+PLANT = "AgcPlant"
+CONTROLLERS = ("PidController", "BacksteppingController", "AdaptiveBacksteppingController")
+
+
+def preload(fmu_dir: Path) -> list[str]:
+    """Instantiate, initialise and step the plant and one controller: their scripts import the
+    model modules from their own ``resources/``. Their log messages."""
+    from fmu_harness import Harness
+
+    messages = []
+    for name in (PLANT, "AdaptiveBacksteppingController"):
+        harness = Harness(fmu_dir / f"{name}.fmu")
+        harness.start()
+        harness.step(1e-3)
+        messages += [text for _, text in harness.messages]
+        harness.close()
+    return messages
+
+
+def report(fmu_dir: Path) -> dict:
+    """``{"<run slug>|<signal>": values}`` of the report's quick runs."""
+    from orchestrator import report_cases as cases
+    from orchestrator.sampling import nominal_values
+
+    nominal = nominal_values(fmu_dir / f"{PLANT}.fmu",
+                             fmu_dir / "AdaptiveBacksteppingController.fmu")
+    signals = {}
+    for config, case in cases.plan(quick=True, has_delay=True):
+        out = cases.execute(config, case, fmu_dir, nominal)
+        run = cases.slug(config.label, case.label, case.scenario)
+        if "error" in out:
+            raise SystemExit(f"{run}: {out['error']}")
+        signals.update({f"{run}|{n}": column for n, column in zip(out["names"], out["data"].T)})
+    return signals
+
+
+def libcosim(fmu_dir: Path) -> dict:
+    """The final plant state of each controller's loop in libcosim (Jacobi, 3 s at 1 ms)."""
+    from test_interop_libcosim import JACOBI_START, PLANT_STATE, Loop
+
+    signals = {}
+    for name in CONTROLLERS:
+        loop = Loop()
+        plant, _ = loop.add_loop("", fmu_dir / f"{PLANT}.fmu", fmu_dir / f"{name}.fmu",
+                                 controller_start=JACOBI_START.get(name, {}))
+        loop.run()
+        signals.update({f"{name}|plant.{k}": v for k, v in loop.values(plant, PLANT_STATE).items()})
+    return signals
+
+
+def main(mode: str, fmu_dir: str, out: str) -> None:
+    import numpy as np
+
+    fmu_dir = Path(fmu_dir)
+    messages = preload(fmu_dir)
+    modules = {name: getattr(module, "__file__", None) for name, module in sys.modules.items()
+               if name.startswith(("fmu_plant.", "fmu_controller."))}
+    signals = report(fmu_dir) if mode == "report" else libcosim(fmu_dir)
+    np.savez(out, **{k: np.asarray(v, float) for k, v in signals.items()})
+    print(json.dumps({"modules": modules, "messages": messages}))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])

@@ -1,0 +1,191 @@
+"""The compiled model core (orchestrator.compile_core): built, really loaded, same results.
+
+Every FMU of a process shares one interpreter, so the core an FMU runs is the first copy of its
+modules imported in that process; this test process imports the source tree. The cores are
+therefore compared in fresh processes (``core_child.py``), each loading its FMUs first.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, require_fmu
+from orchestrator import build, cli, compile_core
+
+COMPILER = compile_core.compiler_problem()
+needs_compiler = pytest.mark.skipif(bool(COMPILER), reason=f"no compiled core here: {COMPILER}")
+CHILD = Path(__file__).resolve().parent / "core_child.py"
+
+
+def candidates(name: str) -> set[str]:
+    """The modules of the FMU ``name`` that the compiled core compiles."""
+    script, packages = build.FMUS[name]
+    scripts = [ROOT / s for s, _ in build.FMUS.values()]
+    return {f"{p}.{m.stem}" for p in packages if p in compile_core.COMPILED_PACKAGES
+            for m in compile_core.modules(ROOT / p, scripts)}
+
+
+def manifest(path: Path) -> dict:
+    with zipfile.ZipFile(path) as archive:
+        return json.loads(archive.read(f"resources/{compile_core.MANIFEST}"))
+
+
+def run_child(mode: str, fmu_dir: Path, tmp_path: Path):
+    """(signals, modules loaded, log messages) of ``core_child.py mode fmu_dir``."""
+    out = tmp_path / f"{mode}-{fmu_dir.name}.npz"
+    proc = subprocess.run([sys.executable, str(CHILD), mode, str(fmu_dir), str(out)],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    with np.load(out) as data:
+        return {k: data[k] for k in data.files}, info["modules"], info["messages"]
+
+
+@pytest.fixture(scope="module")
+def report_runs(fmu_dir, pure_fmu_dir, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("core_runs")
+    return run_child("report", fmu_dir, tmp), run_child("report", pure_fmu_dir, tmp)
+
+
+# ---- what is built --------------------------------------------------------------------------
+@needs_compiler
+@pytest.mark.parametrize("name", list(build.FMUS))
+def test_with_a_compiler_every_model_module_is_compiled(fmu_dir, name):
+    record = manifest(require_fmu(fmu_dir, name))
+    assert record["fallback"] == {}, f"{name}: fell back to Python: {record['fallback']}"
+    assert set(record["compiled"]) == candidates(name)
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
+        names = set(archive.namelist())
+    for module, extension in record["compiled"].items():
+        package = module.split(".")[0]
+        assert f"resources/{package}/{extension}" in names
+        assert f"resources/{package}/{module.split('.')[1]}.py" in names  # the fallback
+        assert not [n for n in names if n.endswith((".c", ".pxd"))]
+
+
+@pytest.mark.parametrize("name", list(build.FMUS))
+def test_pure_python_fmus_bundle_no_extension(pure_fmu_dir, name):
+    record = manifest(require_fmu(pure_fmu_dir, name))
+    assert record["compiled"] == {}
+    assert set(record["fallback"]) == candidates(name)
+    assert set(record["fallback"].values()) == {"--pure-python"}
+    with zipfile.ZipFile(pure_fmu_dir / f"{name}.fmu") as archive:
+        assert not [n for n in archive.namelist() if n.startswith("resources/")
+                    and n.endswith((".so", ".pyd"))]
+
+
+def test_build_leaves_the_source_tree_untouched(fmu_dir):
+    # fmu_dir has been compiled: its C files, objects and extensions went to a temporary folder
+    made = [p for package in ("fmu_common", *compile_core.COMPILED_PACKAGES)
+            for p in (ROOT / package).rglob("*")
+            if p.suffix in (".c", ".o", ".so", ".pyd", ".html") or p.name == "build"]
+    assert not made and not (ROOT / "build").exists(), made
+
+
+# ---- which core runs ------------------------------------------------------------------------
+@needs_compiler
+def test_compiled_fmus_run_the_compiled_core_and_say_so(report_runs):
+    (_, modules, messages), _ = report_runs
+    assert modules and all(path.endswith(".so") for path in modules.values()), modules
+    cores = [m for m in messages if m.startswith("model core:")]
+    assert len(cores) == 2 and all("compiled (Cython" in m and "pure Python" not in m
+                                   for m in cores), messages
+
+
+def test_pure_fmus_run_python_and_say_why(report_runs):
+    _, (_, modules, messages) = report_runs
+    assert modules and all(path.endswith(".py") for path in modules.values()), modules
+    cores = [m for m in messages if m.startswith("model core:")]
+    assert cores and all(m.startswith("model core: pure Python (--pure-python)") for m in cores)
+
+
+@needs_compiler
+def test_an_extension_for_another_python_is_ignored_and_its_py_runs(fmu_dir, tmp_path, opened):
+    # an FMU moved to another Python version: its extension's ABI tag is not this one's
+    source, moved = fmu_dir / f"{build.PLANT}.fmu", tmp_path / f"{build.PLANT}.fmu"
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(moved, "w") as new:
+        for item in old.infolist():
+            name = item.filename.replace(sys.implementation.cache_tag, "cpython-399")
+            new.writestr(name, old.read(item))
+    from fmu_common import model_core
+
+    with zipfile.ZipFile(moved) as archive:
+        archive.extractall(tmp_path / "unzipped")
+    resources = tmp_path / "unzipped" / "resources"
+    sys.path.insert(0, str(resources))
+    try:  # a fresh import from that folder, as the FMU's interpreter would do it
+        saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k.startswith("fmu_plant")}
+        import fmu_plant.physics as physics
+        assert physics.__file__ == str(resources / "fmu_plant" / "physics.py")
+        text = model_core.describe(str(resources))
+    finally:
+        sys.path.remove(str(resources))
+        sys.modules.update(saved)
+    assert text.startswith(f"model core: pure Python (built for {sys.implementation.cache_tag}")
+    assert "fmu_plant.physics" in text
+    h = opened(moved)  # and the FMU runs on its .py
+    h.set(v=1.0)
+    assert h.step(1e-3) == 0 and h.get("x") > 0.0
+
+
+# ---- same results ---------------------------------------------------------------------------
+@needs_compiler
+def test_compiled_and_pure_cores_agree_bit_for_bit_on_the_report_runs(report_runs):
+    (compiled, _, _), (pure, _, _) = report_runs
+    assert compiled.keys() == pure.keys() and len(compiled) > 20
+    differ = [k for k in pure if not np.array_equal(compiled[k], pure[k])]
+    assert not differ, f"{len(differ)} signals differ, e.g. {differ[:3]}"
+    assert any(np.ptp(v) > 0 for k, v in pure.items() if k.endswith("|plant.x"))
+
+
+@needs_compiler
+def test_compiled_core_in_libcosim_matches_the_pure_core(fmu_dir, pure_fmu_dir, tmp_path):
+    compiled, modules, _ = run_child("libcosim", fmu_dir, tmp_path)
+    pure, _, _ = run_child("libcosim", pure_fmu_dir, tmp_path)
+    assert all(path.endswith(".so") for path in modules.values())
+    assert compiled.keys() == pure.keys() and len(compiled) == 12
+    assert all(np.array_equal(compiled[k], pure[k]) for k in pure), (compiled, pure)
+
+
+# ---- when it cannot compile -----------------------------------------------------------------
+@needs_compiler
+def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
+    package = tmp_path / "fmu_plant"
+    shutil.copytree(ROOT / "fmu_plant", package, ignore=shutil.ignore_patterns("__pycache__"))
+    pxd = package / "physics.pxd"  # as after someone added an argument to advance()
+    pxd.write_text(pxd.read_text().replace("cpdef tuple advance(x, u, double dt, params)",
+                                           "cpdef tuple advance(x, u, double dt, params, extra)"))
+    with compile_core.Core() as core:
+        files = core.project_files("Stale", [package], [ROOT / build.FMUS[build.PLANT][0]])
+        warnings = core.warnings("Stale")
+        assert core.summary("Stale").startswith("pure-Python core (compilation failed")
+        bundled = {f.name for f in files[0].iterdir()}
+    assert len(warnings) == 1 and warnings[0].startswith(
+        "fmu_plant.physics stays pure Python: compilation failed: ")
+    assert "physics" in warnings[0] and "advance" in warnings[0] or "signature" in warnings[0]
+    assert "physics.py" in bundled and not [n for n in bundled if n.endswith(".so")]
+
+
+def test_no_compiler_is_detected_and_the_build_says_so(monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv("CC", "no-such-cc")
+    assert compile_core.compiler_problem() == "no C compiler ('no-such-cc' not found)"
+    assert cli.main(["build", "--out", str(tmp_path)]) in (0, None)
+    err = capsys.readouterr().err
+    assert "no compiled core (no C compiler ('no-such-cc' not found)): building pure-Python" in err
+    for name in build.FMUS:
+        assert f"{name}.fmu: pure-Python core (no C compiler" in err
+        assert manifest(tmp_path / f"{name}.fmu")["compiled"] == {}
+
+
+def test_pure_python_flag_is_reported_per_fmu(capsys, tmp_path):
+    assert cli.main(["build", "--out", str(tmp_path), "--pure-python"]) in (0, None)
+    err = capsys.readouterr().err
+    assert "no compiled core" not in err and "warning" not in err
+    assert all(f"{name}.fmu: pure-Python core (--pure-python)" in err for name in build.FMUS)
