@@ -214,11 +214,13 @@ def profile(loop) -> list[tuple[str, float]]:
 
 
 
-def report(loop, a: float, b: float, tmp: Path, repeats: int) -> None:
-    """Print the decomposition of a step of ``loop`` (a ``bench_loop.FmpyLoop``), given the CPU
-    seconds per step of the loop ``a`` and of the direct loop ``b``."""
+def report(loop, a: float, b: float, tmp: Path, repeats: int, empty=None) -> None:
+    """Print the decomposition of a step of ``loop`` (a ``loops.FmpyLoop``), given the CPU
+    seconds per step of the loop ``a`` and of the direct loop ``b``; ``empty`` is
+    :func:`build_empty`'s result, built before any FMU was loaded (after, ``import pythonfmu``
+    finds the loaded FMU's bundled copy, which has no binaries to build with)."""
     print("\nsingle FMI calls through fmpy's ctypes entry points (as the master makes them):")
-    empty = build_empty(tmp)
+    empty = empty or build_empty(tmp)
     calls = {}
     for name, path in empty.items():
         calls[name] = call_costs(path, repeats=repeats)
@@ -248,7 +250,7 @@ def report(loop, a: float, b: float, tmp: Path, repeats: int) -> None:
 
 def main():
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    import bench_loop
+    import loops as bench_loop  # the loops, not the other benchmark: no import cycle
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--fmus", type=Path, default=None, help="folder with the built FMUs")
@@ -258,11 +260,12 @@ def main():
     fmu_dir = args.fmus or tmp
     if args.fmus is None:
         build.build_all(fmu_dir, names=[build.PLANT, bench_loop.CONTROLLER])
+    empty = build_empty(tmp)  # before any FMU is loaded (see report)
     loop = bench_loop.FmpyLoop(fmu_dir)
     loop.run(), loop.reset(), bench_loop.direct_run()
     a = bench_loop.median_time(lambda: (loop.run(), loop.reset()), args.repeats) / 3000
     b = bench_loop.median_time(bench_loop.direct_run, args.repeats) / 3000
-    report(loop, a, b, tmp, args.repeats)
+    report(loop, a, b, tmp, args.repeats, empty)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -33,118 +32,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_layers  # noqa: E402
+from loops import (CONTROLLER, SCENARIO, CosimLoop, FmpyLoop, Stopwatch,  # noqa: E402,F401
+                   direct_run, median_time)
 from orchestrator import build, scenario as scenarios  # noqa: E402
 from orchestrator.fmi import Fmu  # noqa: E402
-from orchestrator.system import AGC_WIRING, agc_system  # noqa: E402
-
-CONTROLLER = build.CONTROLLERS["adaptive"]
-SCENARIO = "step-up"
-X_REF = 5e-4  # the step-up set-point
-
-def median_time(function, repeats, clock=time.process_time):
-    """Median seconds of ``function()``; by default CPU time of this process, which other
-    processes on a shared machine disturb less than wall time (there is no waiting here)."""
-    times = []
-    for _ in range(repeats):
-        start = clock()
-        function()
-        times.append(clock() - start)
-    return statistics.median(times)
-
-
-class Stopwatch:
-    """Wall and CPU time of the runs of each loop, for medians of both."""
-
-    def __init__(self):
-        self.wall, self.cpu = {}, {}
-
-    def time(self, name, function):
-        wall, cpu = time.perf_counter(), time.process_time()
-        function()
-        self.wall.setdefault(name, []).append(time.perf_counter() - wall)
-        self.cpu.setdefault(name, []).append(time.process_time() - cpu)
-
-    def medians(self, cpu=False):
-        return {k: statistics.median(v) for k, v in (self.cpu if cpu else self.wall).items()}
-
-
-# ---- the three loops ------------------------------------------------------------------------------
-class FmpyLoop:
-    """(a): the master on instances loaded once; ``run()`` is one 3 s scenario, then a reset."""
-
-    def __init__(self, fmu_dir):
-        from orchestrator import sweep
-
-        self.scenario = scenarios.load(SCENARIO)
-        self.paths = fmu_dir / f"{build.PLANT}.fmu", fmu_dir / f"{CONTROLLER}.fmu"
-        self.fmus = {"plant": Fmu(self.paths[0], "plant"),
-                     "controller": Fmu(self.paths[1], "controller")}
-        self.run_on, self.result = sweep.run_on, None
-
-    def run(self):
-        self.result = self.run_on(self.fmus, agc_system(*self.paths), self.scenario)
-
-    def reset(self):
-        for fmu in self.fmus.values():
-            fmu._slave.reset()
-
-    def user_run(self):
-        """``Scenario.run`` as ``agc-cosim run`` calls it: loads, runs and unloads both FMUs."""
-        return self.scenario.run(agc_system(*self.paths), progress=False)
-
-
-def direct_run():
-    """(b): plant physics and the adaptive law in one Python loop."""
-    from fmu_controller import adaptive
-    from orchestrator import direct
-
-    return direct.simulate(adaptive, None, None, lambda t: X_REF, lambda t: 0.0, dt=1e-3,
-                           t_end=3.0, x_ref0=0.0)
-
-
-class CosimLoop:
-    """(c): the FMUs in a libcosim execution; the set-point steps after the first 1 ms step
-    (libcosim initialises on its first step), then 2999 steps."""
-
-    def __init__(self, fmu_dir):
-        from fmpy import read_model_description
-        from libcosimpy import CosimLogging
-
-        CosimLogging.log_output_level(CosimLogging.CosimLogLevel.ERROR)
-        self.paths = {"plant": str(fmu_dir / f"{build.PLANT}.fmu"),
-                      "controller": str(fmu_dir / f"{CONTROLLER}.fmu")}
-        self.vr = {f"{inst}.{v.name}": v.valueReference for inst, path in self.paths.items()
-                   for v in read_model_description(path).modelVariables}
-
-    def load(self):
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimManipulator import CosimManipulator
-        from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy.CosimSlave import CosimLocalSlave
-
-        self.execution = CosimExecution.from_step_size(step_size=1_000_000)  # ns
-        self.index = {name: self.execution.add_local_slave(CosimLocalSlave(path, name))
-                      for name, path in self.paths.items()}
-        for source, target in AGC_WIRING:
-            s, t = source.split(".")[0], target.split(".")[0]
-            self.execution.connect_real_variables(self.index[s], self.vr[source],
-                                                  self.index[t], self.vr[target])
-        self.observer = CosimObserver.create_last_value()
-        self.execution.add_observer(self.observer)
-        self.override = CosimManipulator.create_override()
-        self.execution.add_manipulator(self.override)
-
-    def run(self):
-        ok = self.execution.step(1)
-        self.override.slave_real_values(self.index["controller"], [self.vr["controller.x_ref"]],
-                                        [X_REF])
-        ok = self.execution.step(2999) and ok
-        if not ok:
-            raise RuntimeError("libcosim step failed")
-
-    def final_x(self):
-        return self.observer.last_real_values(self.index["plant"], [self.vr["plant.x"]])[0]
-
+from orchestrator.system import agc_system  # noqa: E402
 
 def memory_child(fmu_dir: str, trace: bool) -> None:
     """In a child process: a 10 ms run (loads the FMUs and everything they import), then one
@@ -202,6 +94,7 @@ def main():
         fmu_dir = tmp
         build.build_all(fmu_dir, names=[build.PLANT, CONTROLLER])
     R, T = args.repeats, 3.0
+    empty = bench_layers.build_empty(tmp)  # before any FMU is loaded (bench_layers.report)
 
     startup = median_time(lambda: [Fmu(fmu_dir / f"{n}.fmu", n).close()
                                    for n in (build.PLANT, CONTROLLER)], R, time.perf_counter)
@@ -236,7 +129,7 @@ def main():
           f"a {x_a[-1]:.4e}, b {reference['x'][-1]:.4e}, c {cosim.final_x():.4e}, "
           f"a with Jacobi coupling {jacobi['plant.x'][-1]:.4e} m")
 
-    bench_layers.report(fmpy_loop, cpu["a"] / 3000, cpu["b"] / 3000, tmp, R)
+    bench_layers.report(fmpy_loop, cpu["a"] / 3000, cpu["b"] / 3000, tmp, R, empty)
 
     if not args.no_memory:
         mem = memory(fmu_dir, args.tracemalloc)

@@ -12,39 +12,15 @@ Run: ``.venv/bin/python benchmarks/bench_sweep.py [--fmus DIR] [--samples 16] [-
 from __future__ import annotations
 
 import argparse
-import math
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from loops import sweep_rate  # noqa: E402
 from orchestrator import build, sampling, sweep  # noqa: E402
-
-
-def rate(workers: int, job, blobs, draws, repeats: int) -> dict:
-    start = time.perf_counter()
-    client, cluster = sweep.start_client(None, workers)
-    started = time.perf_counter() - start
-    try:
-        sweep.execute(client, job, blobs, draws[:workers])  # every worker loads its FMUs
-        runs, cpu = [], []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            rows = sweep.execute(client, job, blobs, draws)
-            runs.append(time.perf_counter() - start)
-            cpu.append(statistics.mean(r.get("wall_s", math.nan) for r in rows))
-            failed = [r for r in rows if r["status"] != "ok"]
-            if failed:
-                print(f"  {len(failed)} samples failed, e.g. {failed[0]['reason']}")
-    finally:
-        client.close()
-        cluster.close()
-    return {"start_s": started, "rate": len(draws) / statistics.median(runs),
-            "sample_s": statistics.median(cpu)}
 
 
 def main():
@@ -62,7 +38,7 @@ def main():
     draws = sampling.draw(ranges, args.samples, "lhs", seed=0)
     results = {}
     for workers in (1, 2):
-        results[workers] = r = rate(workers, job, blobs, draws, args.repeats)
+        results[workers] = r = sweep_rate(workers, job, blobs, draws, args.repeats)
         print(f"{workers} worker{'s' if workers > 1 else ' '}: {r['rate']:.2f} samples/s "
               f"({args.samples} samples of 3 s at 1 ms, median of {args.repeats}); one sample "
               f"{r['sample_s']:.3f} s in its worker; cluster start {r['start_s']:.1f} s")

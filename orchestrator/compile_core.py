@@ -208,7 +208,10 @@ def _compile_package(package: Path, todo: list[Path], build_dir: Path,
     for module, (extension, error) in zip(todo, results):
         name = f"{package.name}.{module.stem}"
         if extension is None:
-            entry.fallback[name] = f"compilation failed: {error}"
+            pxd = module.with_suffix(".pxd")
+            hint = f" (is {package.name}/{pxd.name} up to date with {module.name}?)" \
+                if pxd.is_file() else ""
+            entry.fallback[name] = f"compilation failed: {error}{hint}"
             continue
         shutil.copy2(extension, entry.path / extension.name)
         entry.compiled[name] = extension.name

@@ -169,7 +169,8 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
         bundled = {f.name for f in files[0].iterdir()}
     assert len(warnings) == 1 and warnings[0].startswith(
         "fmu_plant.physics stays pure Python: compilation failed: ")
-    assert "physics" in warnings[0] and "advance" in warnings[0] or "signature" in warnings[0]
+    assert "fmu_plant/physics.py:" in warnings[0]  # where, as Cython says it
+    assert warnings[0].endswith("(is fmu_plant/physics.pxd up to date with physics.py?)")
     assert "physics.py" in bundled and not [n for n in bundled if n.endswith(".so")]
 
 

@@ -1,0 +1,225 @@
+"""The compiled model core against the pure-Python one: the issue's ratios, in one run.
+
+Self-contained: builds the plant and the adaptive controller twice into a temporary folder,
+with the compiled core (``orchestrator.compile_core``) and with ``--pure-python``, from the
+sources as they are, so it measures whatever the models are when it is run. Every FMU of a
+process shares one interpreter and so one copy of each model module; each core is therefore
+timed in a child process of its own (``--child``), which loads its FMUs before anything imports
+the model packages, then times, interleaved, ``--repeats`` times (medians, CPU time of the
+process):
+
+(a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs;
+(b)  the same loop without FMI (``orchestrator.direct``) on the pure-Python modules of the
+     source tree, imported apart from the FMUs' copies;
+(b') the same loop without FMI on the modules the FMUs run (the model's own cost);
+(e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
+     floor of any pythonfmu loop;
+(c)  the same FMUs in libcosim (wall time: its worker threads).
+
+The children of the two cores alternate for ``--rounds`` rounds. The sweep's samples per second
+on one Dask worker (``agc-cosim sweep``'s loop) are measured for both cores after that.
+
+Targets (issue 15): a_compiled / b <= 1.0; (a_compiled - b'_compiled) / e <= 1.3.
+
+Run: ``.venv/bin/python benchmarks/bench_core.py [--repeats 5] [--rounds 2] [--samples 16]
+[--no-sweep]`` (about 3 minutes).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
+
+T = 3.0  # simulated seconds of one loop
+MODEL_PACKAGES = ("fmu_plant", "fmu_controller")
+
+
+# ---- in the child: one core ---------------------------------------------------------------------
+@contextlib.contextmanager
+def source_tree_modules():
+    """Import model modules from the source tree (``.py``) apart from the FMUs' copies: the
+    FMUs keep the module objects they bound at import; ``sys.modules`` is restored after."""
+    names = [n for n in sys.modules if n.split(".")[0] in MODEL_PACKAGES
+             or n == "orchestrator.direct"]
+    saved_modules = {n: sys.modules.pop(n) for n in names}
+    saved_path = list(sys.path)
+    sys.path[:] = [str(ROOT)] + [p for p in sys.path if "resources" not in p]
+    importlib.invalidate_caches()
+    try:
+        yield
+    finally:
+        for name in [n for n in sys.modules if n.split(".")[0] in MODEL_PACKAGES
+                     or n == "orchestrator.direct"]:
+            del sys.modules[name]
+        sys.modules.update(saved_modules)
+        sys.path[:] = saved_path
+
+
+def child(fmu_dir: Path, repeats: int) -> dict:
+    """Time (a), (b), (b'), (e), (c) interleaved on the FMUs in ``fmu_dir``; medians."""
+    import bench_layers
+    from loops import CosimLoop, FmpyLoop, direct_run
+    from orchestrator.system import System
+
+    # before any FMU is loaded: after, "import pythonfmu" finds an FMU's copy, without binaries
+    empty_path = bench_layers.build_empty(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
+    loop = FmpyLoop(fmu_dir)                # loads the FMUs: their modules come first
+    loaded = {n: m.__file__ for n, m in sys.modules.items()  # the modules, not the packages
+              if n.split(".")[0] in MODEL_PACKAGES and "." in n and getattr(m, "__file__", None)}
+    from orchestrator import direct as core_direct     # bound to the FMUs' modules
+    core_law = sys.modules["fmu_controller.adaptive"]
+    with source_tree_modules():
+        pure_direct = importlib.import_module("orchestrator.direct")
+        pure_law = importlib.import_module("fmu_controller.adaptive")
+    assert pure_direct.physics.__file__.endswith(".py") and pure_law.__file__.endswith(".py")
+
+    empty = System()
+    for name in ("e1", "e2"):
+        empty.add_component(name, empty_path["BenchEmptyRaw"])
+    empty.connect("e1.y", "e2.u")
+    empty.connect("e2.y", "e1.u")
+    cosim = CosimLoop(fmu_dir)
+
+    cases = {"a": lambda: (loop.run(), loop.reset()),
+             "b": lambda: direct_run(pure_direct, pure_law),
+             "b_core": lambda: direct_run(core_direct, core_law),
+             "e": lambda: empty.run(T, 1e-3, progress=False)}
+    for run in cases.values():  # warm-up: imports, first calls
+        run()
+    cosim.load()
+    cosim.run()
+    times = {k: [] for k in (*cases, "c")}
+    for _ in range(repeats):
+        for name, run in cases.items():
+            start = time.process_time()
+            run()
+            times[name].append(time.process_time() - start)
+        cosim.load()
+        start = time.perf_counter()
+        cosim.run()
+        times["c"].append(time.perf_counter() - start)
+    same = bool((loop.result["plant.x"] == direct_run(core_direct, core_law)["x"]).all())
+    return {"median": {k: statistics.median(v) for k, v in times.items()},
+            "loaded": loaded, "a_equals_b_core": same}
+
+
+# ---- in the parent ----------------------------------------------------------------------------
+def build(out: Path) -> dict:
+    """``{core: folder}`` with the plant and the adaptive controller of each core."""
+    from orchestrator import build as builder
+    from orchestrator.compile_core import Core
+
+    names = [builder.PLANT, builder.CONTROLLERS["adaptive"]]
+    folders = {}
+    for core, pure in (("compiled", False), ("pure", True)):
+        with Core(pure_python=pure) as c:
+            if c.reason and not pure:
+                raise SystemExit(f"bench_core: no compiled core here ({c.reason})")
+            folders[core] = out / core
+            builder.build_all(folders[core], names=names, core=c)
+            print(f"{core:8s}: " + "; ".join(f"{n} {c.summary(n)}" for n in names)
+                  + "".join(f"\n  warning: {w}" for n in names for w in c.warnings(n)))
+    return folders
+
+
+def run_child(folder: Path, repeats: int) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", str(folder), "--repeats",
+                           str(repeats)], capture_output=True, text=True, timeout=1200)
+    if proc.returncode:
+        raise SystemExit(f"bench_core child failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def sweep_rates(folders: dict, samples: int, repeats: int) -> dict:
+    from loops import sweep_rate
+    from orchestrator import sampling, sweep
+
+    rates = {}
+    for core, folder in folders.items():
+        job, blobs = sweep.make_job("step-up", "adaptive", folder)
+        ranges = sampling.default_ranges(sampling.nominal_values(
+            *(folder / n for n in job.fmu_names)))
+        draws = sampling.draw(ranges, samples, "lhs", seed=0)
+        rates[core] = sweep_rate(1, job, blobs, draws, repeats)
+    return rates
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per child")
+    parser.add_argument("--rounds", type=int, default=2, help="children per core, alternating")
+    parser.add_argument("--samples", type=int, default=16, help="sweep samples per repeat")
+    parser.add_argument("--no-sweep", action="store_true")
+    parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child(args.child, args.repeats)))
+        return
+    load = os.getloadavg()[0]
+    folders = build(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
+    runs = {core: [] for core in folders}
+    for _ in range(args.rounds):
+        for core, folder in folders.items():
+            runs[core].append(run_child(folder, args.repeats))
+    for core, results in runs.items():
+        kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()}
+        expected = {core == "pure"}
+        if kinds != expected:
+            raise SystemExit(f"bench_core: the {core} FMUs did not run the {core} core: "
+                             f"{results[0]['loaded']}")
+    m = {core: {k: statistics.median(r["median"][k] for r in results)
+                for k in results[0]["median"]} for core, results in runs.items()}
+    # ratios within each child (same process, interleaved), then the median over children
+    ratio = {core: {
+        "a/b": statistics.median(r["median"]["a"] / r["median"]["b"] for r in results),
+        "overhead/e": statistics.median((r["median"]["a"] - r["median"]["b_core"])
+                                        / r["median"]["e"] for r in results),
+        "c/b": statistics.median(r["median"]["c"] / r["median"]["b"] for r in results)}
+        for core, results in runs.items()}
+
+    ms = lambda s: 1e3 * s / T  # noqa: E731 - ms per simulated second
+    print(f"\n3 s step-up loop at 1 ms, plant + adaptive controller; medians of {args.repeats} "
+          f"interleaved runs in each of {args.rounds} child processes per core; "
+          f"{os.cpu_count()} cores, load average {load:.1f} at the start")
+    print(f"{'ms per simulated s (CPU)':44s} {'compiled':>9s} {'pure':>9s}")
+    for key, label in (("a", "(a) fmpy master on the FMUs"),
+                       ("b", "(b) direct, pure Python, no FMI"),
+                       ("b_core", "(b') direct on the FMUs' own modules"),
+                       ("e", "(e) master on two empty pythonfmu FMUs"),
+                       ("c", "(c) libcosim on the FMUs (wall)")):
+        print(f"{label:44s} {ms(m['compiled'][key]):9.1f} {ms(m['pure'][key]):9.1f}")
+    rc, rp = ratio["compiled"], ratio["pure"]
+    verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
+    print(f"\na_compiled / b = {rc['a/b']:.2f}   (target <= 1.0: {verdict(rc['a/b'] <= 1.0)}; "
+          f"pure core: a/b = {rp['a/b']:.2f})")
+    print(f"(a - b') / e, compiled = {rc['overhead/e']:.2f}   (target <= 1.3: "
+          f"{verdict(rc['overhead/e'] <= 1.3)}; pure core: {rp['overhead/e']:.2f})")
+    print(f"model's own cost b'/b: compiled {m['compiled']['b_core'] / m['compiled']['b']:.2f}; "
+          f"FMU loop a_pure / a_compiled = {m['pure']['a'] / m['compiled']['a']:.2f}; "
+          f"libcosim c_pure / c_compiled = {m['pure']['c'] / m['compiled']['c']:.2f} "
+          f"(c/b: compiled {rc['c/b']:.2f}, pure {rp['c/b']:.2f})")
+    print("compiled loop equals the direct loop on its modules to the last bit: "
+          f"{all(r['a_equals_b_core'] for r in runs['compiled'])}")
+    if not args.no_sweep:
+        rates = sweep_rates(folders, args.samples, 3)
+        print(f"\nsweep, 1 Dask worker, {args.samples} samples of 3 s, median of 3: compiled "
+              f"{rates['compiled']['rate']:.2f} samples/s, pure {rates['pure']['rate']:.2f} "
+              f"samples/s, ratio {rates['compiled']['rate'] / rates['pure']['rate']:.2f} "
+              f"(workers ran fmu_plant.physics from: compiled "
+              f"{[Path(p).name for p in rates['compiled']['physics'] if p]}, pure "
+              f"{[Path(p).name for p in rates['pure']['physics'] if p]})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,167 @@
+"""The loops the benchmarks time, shared by ``bench_loop.py``, ``bench_layers.py`` and
+``bench_core.py`` (one module, so that no benchmark imports another).
+
+(a) :class:`FmpyLoop`, the project's fmpy master on the built FMUs; (b) :func:`direct_run`, the
+same loop on the plain physics and law functions (``orchestrator.direct``); (c)
+:class:`CosimLoop`, the same FMUs in libcosim; and the timing helpers.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from orchestrator import build, scenario as scenarios  # noqa: E402
+from orchestrator.fmi import Fmu  # noqa: E402
+from orchestrator.system import AGC_WIRING, agc_system  # noqa: E402
+
+CONTROLLER = build.CONTROLLERS["adaptive"]
+SCENARIO = "step-up"
+X_REF = 5e-4  # the step-up set-point
+
+def median_time(function, repeats, clock=time.process_time):
+    """Median seconds of ``function()``; by default CPU time of this process, which other
+    processes on a shared machine disturb less than wall time (there is no waiting here)."""
+    times = []
+    for _ in range(repeats):
+        start = clock()
+        function()
+        times.append(clock() - start)
+    return statistics.median(times)
+
+
+class Stopwatch:
+    """Wall and CPU time of the runs of each loop, for medians of both."""
+
+    def __init__(self):
+        self.wall, self.cpu = {}, {}
+
+    def time(self, name, function):
+        wall, cpu = time.perf_counter(), time.process_time()
+        function()
+        self.wall.setdefault(name, []).append(time.perf_counter() - wall)
+        self.cpu.setdefault(name, []).append(time.process_time() - cpu)
+
+    def medians(self, cpu=False):
+        return {k: statistics.median(v) for k, v in (self.cpu if cpu else self.wall).items()}
+
+
+# ---- the three loops ------------------------------------------------------------------------------
+class FmpyLoop:
+    """(a): the master on instances loaded once; ``run()`` is one 3 s scenario, then a reset."""
+
+    def __init__(self, fmu_dir):
+        from orchestrator import sweep
+
+        self.scenario = scenarios.load(SCENARIO)
+        self.paths = fmu_dir / f"{build.PLANT}.fmu", fmu_dir / f"{CONTROLLER}.fmu"
+        self.fmus = {"plant": Fmu(self.paths[0], "plant"),
+                     "controller": Fmu(self.paths[1], "controller")}
+        self.run_on, self.result = sweep.run_on, None
+
+    def run(self):
+        self.result = self.run_on(self.fmus, agc_system(*self.paths), self.scenario)
+
+    def reset(self):
+        for fmu in self.fmus.values():
+            fmu._slave.reset()
+
+    def user_run(self):
+        """``Scenario.run`` as ``agc-cosim run`` calls it: loads, runs and unloads both FMUs."""
+        return self.scenario.run(agc_system(*self.paths), progress=False)
+
+
+def direct_run(direct=None, law=None):
+    """(b): plant physics and the adaptive law in one Python loop; ``direct`` and ``law`` are
+    the ``orchestrator.direct`` and ``fmu_controller.adaptive`` module objects to run (default:
+    those imported here)."""
+    if direct is None:
+        from orchestrator import direct
+    if law is None:
+        from fmu_controller import adaptive as law
+
+    return direct.simulate(law, None, None, lambda t: X_REF, lambda t: 0.0, dt=1e-3,
+                           t_end=3.0, x_ref0=0.0)
+
+
+class CosimLoop:
+    """(c): the FMUs in a libcosim execution; the set-point steps after the first 1 ms step
+    (libcosim initialises on its first step), then 2999 steps."""
+
+    def __init__(self, fmu_dir):
+        from fmpy import read_model_description
+        from libcosimpy import CosimLogging
+
+        CosimLogging.log_output_level(CosimLogging.CosimLogLevel.ERROR)
+        self.paths = {"plant": str(fmu_dir / f"{build.PLANT}.fmu"),
+                      "controller": str(fmu_dir / f"{CONTROLLER}.fmu")}
+        self.vr = {f"{inst}.{v.name}": v.valueReference for inst, path in self.paths.items()
+                   for v in read_model_description(path).modelVariables}
+
+    def load(self):
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimManipulator import CosimManipulator
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy.CosimSlave import CosimLocalSlave
+
+        self.execution = CosimExecution.from_step_size(step_size=1_000_000)  # ns
+        self.index = {name: self.execution.add_local_slave(CosimLocalSlave(path, name))
+                      for name, path in self.paths.items()}
+        for source, target in AGC_WIRING:
+            s, t = source.split(".")[0], target.split(".")[0]
+            self.execution.connect_real_variables(self.index[s], self.vr[source],
+                                                  self.index[t], self.vr[target])
+        self.observer = CosimObserver.create_last_value()
+        self.execution.add_observer(self.observer)
+        self.override = CosimManipulator.create_override()
+        self.execution.add_manipulator(self.override)
+
+    def run(self):
+        ok = self.execution.step(1)
+        self.override.slave_real_values(self.index["controller"], [self.vr["controller.x_ref"]],
+                                        [X_REF])
+        ok = self.execution.step(2999) and ok
+        if not ok:
+            raise RuntimeError("libcosim step failed")
+
+    def final_x(self):
+        return self.observer.last_real_values(self.index["plant"], [self.vr["plant.x"]])[0]
+
+
+def sweep_rate(workers: int, job, blobs, draws, repeats: int) -> dict:
+    """Samples per second of ``draws`` on a local Dask cluster of ``workers`` (median of
+    ``repeats``), its start-up time, the median seconds of one sample in its worker, and the
+    file each worker loaded ``fmu_plant.physics`` from (which core the sweep ran)."""
+    from orchestrator import sweep
+
+    start = time.perf_counter()
+    client, cluster = sweep.start_client(None, workers)
+    started = time.perf_counter() - start
+    try:
+        sweep.execute(client, job, blobs, draws[:workers])  # every worker loads its FMUs
+        cores = client.run(_physics_file)
+        runs, cpu = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            rows = sweep.execute(client, job, blobs, draws)
+            runs.append(time.perf_counter() - start)
+            cpu.append(statistics.mean(r.get("wall_s", math.nan) for r in rows))
+            failed = [r for r in rows if r["status"] != "ok"]
+            if failed:
+                print(f"  {len(failed)} samples failed, e.g. {failed[0]['reason']}")
+    finally:
+        client.close()
+        cluster.close()
+    return {"start_s": started, "rate": len(draws) / statistics.median(runs),
+            "sample_s": statistics.median(cpu), "physics": sorted(set(cores.values()))}
+
+
+def _physics_file():
+    module = sys.modules.get("fmu_plant.physics")
+    return getattr(module, "__file__", None)
