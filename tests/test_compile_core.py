@@ -135,6 +135,27 @@ def test_an_extension_for_another_python_is_ignored_and_its_py_runs(fmu_dir, tmp
     assert h.step(1e-3) == 0 and h.get("x") > 0.0
 
 
+@needs_compiler
+def test_an_extension_that_does_not_load_falls_back_to_its_py(fmu_dir, tmp_path):
+    # an extension of this interpreter's tag that cannot load (another C library, say)
+    with zipfile.ZipFile(fmu_dir / f"{build.PLANT}.fmu") as archive:
+        archive.extractall(tmp_path)
+    resources = tmp_path / "resources"
+    extension = resources / "fmu_plant" / manifest(fmu_dir / f"{build.PLANT}.fmu")[
+        "compiled"]["fmu_plant.physics"]
+    extension.write_bytes(b"\x7fELF, but not for this machine\n" * 64)  # dlopen refuses it
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import fmu_plant.physics as m; "
+            "from fmu_common import model_core; print(m.__file__); "
+            "print(model_core.describe(sys.argv[1])); print(m.advance((0, 0, 0, 0), (1, 0), "
+            "1e-3, m.DEFAULTS)[0] > 0)")
+    proc = subprocess.run([sys.executable, "-c", code, str(resources)], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    path, text, moved = proc.stdout.splitlines()
+    assert path == str(resources / "fmu_plant" / "physics.py") and moved == "True"
+    assert text.startswith("model core: pure Python (its extension did not load: ")
+
+
 # ---- same results ---------------------------------------------------------------------------
 @needs_compiler
 def test_compiled_and_pure_cores_agree_bit_for_bit_on_the_report_runs(report_runs):
