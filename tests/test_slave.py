@@ -153,8 +153,9 @@ def test_a_startup_problem_is_told_at_the_first_call_not_in_init(monkeypatch):
     slave.setup_experiment(0.0)
     assert [m.msg for m in slave.log_queue if m.status == 1] == [
         "pythonfmu exit-crash workaround not applied (no symbol): this process may crash at exit"]
+    told = len(slave.log_queue)  # the warning, and which model core (fmu_common.model_core)
     slave.enter_initialization_mode()
-    assert len(slave.log_queue) == 1
+    assert len(slave.log_queue) == told
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e300, -1001.0])
