@@ -141,18 +141,26 @@ def run_child(folder: Path, repeats: int) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def sweep_rates(folders: dict, samples: int, repeats: int) -> dict:
+def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int) -> dict:
+    """``{core: {"rate": samples/s, "sample_s": s, "physics": [files]}}``: one Dask worker, the
+    clusters of the two cores alternating for ``rounds`` rounds; medians over the rounds."""
     from loops import sweep_rate
     from orchestrator import sampling, sweep
 
-    rates = {}
+    jobs = {}
     for core, folder in folders.items():
         job, blobs = sweep.make_job("step-up", "adaptive", folder)
         ranges = sampling.default_ranges(sampling.nominal_values(
             *(folder / n for n in job.fmu_names)))
-        draws = sampling.draw(ranges, samples, "lhs", seed=0)
-        rates[core] = sweep_rate(1, job, blobs, draws, repeats)
-    return rates
+        jobs[core] = job, blobs, sampling.draw(ranges, samples, "lhs", seed=0)
+    runs = {core: [] for core in folders}
+    for _ in range(rounds):
+        for core, (job, blobs, draws) in jobs.items():
+            runs[core].append(sweep_rate(1, job, blobs, draws, repeats))
+    return {core: {"rate": statistics.median(r["rate"] for r in rs),
+                   "sample_s": statistics.median(r["sample_s"] for r in rs),
+                   "physics": sorted({p for r in rs for p in r["physics"] if p})}
+            for core, rs in runs.items()}
 
 
 def main():
@@ -212,13 +220,14 @@ def main():
     print("compiled loop equals the direct loop on its modules to the last bit: "
           f"{all(r['a_equals_b_core'] for r in runs['compiled'])}")
     if not args.no_sweep:
-        rates = sweep_rates(folders, args.samples, 3)
-        print(f"\nsweep, 1 Dask worker, {args.samples} samples of 3 s, median of 3: compiled "
-              f"{rates['compiled']['rate']:.2f} samples/s, pure {rates['pure']['rate']:.2f} "
-              f"samples/s, ratio {rates['compiled']['rate'] / rates['pure']['rate']:.2f} "
-              f"(workers ran fmu_plant.physics from: compiled "
-              f"{[Path(p).name for p in rates['compiled']['physics'] if p]}, pure "
-              f"{[Path(p).name for p in rates['pure']['physics'] if p]})")
+        rates = sweep_rates(folders, args.samples, 3, args.rounds)
+        c, p = rates["compiled"], rates["pure"]
+        print(f"\nsweep, 1 Dask worker, {args.samples} samples of 3 s (model-error draws), "
+              f"median of 3 in each of {args.rounds} clusters per core, alternating: compiled "
+              f"{c['rate']:.2f} samples/s ({c['sample_s']:.3f} s a sample in its worker), pure "
+              f"{p['rate']:.2f} samples/s ({p['sample_s']:.3f} s), ratio "
+              f"{c['rate'] / p['rate']:.2f} (the workers ran fmu_plant.physics from "
+              f"{[Path(f).name for f in c['physics']]} and {[Path(f).name for f in p['physics']]})")
 
 
 if __name__ == "__main__":
