@@ -2,7 +2,9 @@
 
 Each FMU is one script (a registration-only slave class) plus the packages it imports, bundled
 into ``resources/``. The script names are unique across FMUs because all FMUs loaded in one
-process share one embedded interpreter, and with it ``sys.modules``.
+process share one embedded interpreter, and with it ``sys.modules``. The packages are bundled
+as :mod:`orchestrator.compile_core` stages them: their ``.py`` files and, where a C compiler is
+found, the compiled model core beside them.
 """
 from __future__ import annotations
 
