@@ -64,6 +64,8 @@ def build_fmu(name: str, out: Path | str = "dist", core=None) -> Path:
             path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
                                         project_files=project_files, **OPTIONS)
         log.info("built %s: %s", path, core.summary(name))
+        for warning in core.warnings(name):  # a module that could not be compiled or loaded
+            log.warning("%s.fmu: %s", name, warning)
     return Path(path)
 
 

@@ -195,8 +195,6 @@ def _build(args):
         for path in paths:
             print(path)
             print(f"{path.name}: {core.summary(path.stem)}", file=sys.stderr)
-            for warning in core.warnings(path.stem):
-                print(f"warning: {path.name}: {warning}", file=sys.stderr)
     print(f"built {len(paths)} FMUs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
 
