@@ -38,8 +38,11 @@ from pathlib import Path
 #: ``fmu_common`` (the FMI layer) is not: its pythonfmu workaround reads the caller's frame in
 #: ``__init_subclass__``, and a compiled function has no frame.
 COMPILED_PACKAGES = ("fmu_plant", "fmu_controller")
-#: Cython directives: Python semantics kept (division by zero raises, no wrap-around indexing
-#: change, ``**`` of C doubles as Python's float power); speed from the types of the ``.pxd``.
+#: Cython directives: Python semantics kept (a division by zero raises, integers are inferred
+#: only where safe); ``cpow``: ``**`` of C doubles is C ``pow``, which CPython's float power
+#: calls too (without it Cython 3 takes a complex power, which rounds differently; a negative
+#: base with a fractional exponent, which the models never raise, gives NaN instead of an
+#: error). Speed comes from the types of the ``.pxd`` files.
 DIRECTIVES = {"language_level": 3, "binding": True, "embedsignature": True,
               "cdivision": False, "infer_types": None, "cpow": True}
 #: No fused multiply-add and no fast-math: the compiled core rounds as CPython does.
