@@ -5,10 +5,11 @@ All FMUs in one process share its interpreter and so ``sys.modules``: whichever 
 ``resources/``) is the one every FMU of that process runs. So each core is run in a process of
 its own, where the FMUs are loaded before anything imports the project's packages:
 
-    python tests/core_child.py report|libcosim FMU_DIR OUT.npz
+    python tests/core_child.py report|report-all|libcosim FMU_DIR OUT.npz
 
 loads the plant and the adaptive controller (their log kept), then runs the report's quick runs
-(``report``: ``orchestrator.report_cases.plan(quick=True)``) or each controller's loop in
+(``report``: ``orchestrator.report_cases.plan(quick=True)``), all of the report's runs
+(``report-all``, minutes: not a test, a check to run by hand) or each controller's loop in
 libcosim (``libcosim``), saves every recorded signal into ``OUT.npz`` and prints, as JSON, the
 file each model module was loaded from and the FMUs' first log messages.
 """
@@ -40,15 +41,15 @@ def preload(fmu_dir: Path) -> list[str]:
     return messages
 
 
-def report(fmu_dir: Path) -> dict:
-    """``{"<run slug>|<signal>": values}`` of the report's quick runs."""
+def report(fmu_dir: Path, quick: bool = True) -> dict:
+    """``{"<run slug>|<signal>": values}`` of the report's (quick) runs."""
     from orchestrator import report_cases as cases
     from orchestrator.sampling import nominal_values
 
     nominal = nominal_values(fmu_dir / f"{PLANT}.fmu",
                              fmu_dir / "AdaptiveBacksteppingController.fmu")
     signals = {}
-    for config, case in cases.plan(quick=True, has_delay=True):
+    for config, case in cases.plan(quick=quick, has_delay=True):
         out = cases.execute(config, case, fmu_dir, nominal)
         run = cases.slug(config.label, case.label, case.scenario)
         if "error" in out:
@@ -78,7 +79,8 @@ def main(mode: str, fmu_dir: str, out: str) -> None:
     messages = preload(fmu_dir)
     modules = {name: getattr(module, "__file__", None) for name, module in sys.modules.items()
                if name.startswith(("fmu_plant.", "fmu_controller."))}
-    signals = report(fmu_dir) if mode == "report" else libcosim(fmu_dir)
+    signals = (libcosim(fmu_dir) if mode == "libcosim" else
+               report(fmu_dir, quick=mode == "report"))
     np.savez(out, **{k: np.asarray(v, float) for k, v in signals.items()})
     print(json.dumps({"modules": modules, "messages": messages}))
 
