@@ -34,6 +34,7 @@ import traceback
 import types
 from typing import NamedTuple, Optional
 
+from fmu_common.model_core import describe as describe_core
 from fmu_common.variables import domain_error
 
 #: the variable groups in registration order (value references follow it)
@@ -72,6 +73,8 @@ class SlaveCore:
         #: a warning from __init__, told at the first call: the binaries deliver messages queued
         #: in __init__ only at the next call (pythonfmu 0.7.0 crashes freeing one still queued)
         self._startup_warning = ""
+        #: which model core this FMU runs (compiled or Python), logged at the first call too
+        self._startup_info = describe_core(getattr(self, "resources", None))
         self._mode = "instantiated"
         self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
         self._failure = ""          # once set, every doStep is refused with this message
@@ -173,6 +176,9 @@ class SlaveCore:
         if self._startup_warning:
             self.log_warning(self._startup_warning)
             self._startup_warning = ""
+        if self._startup_info:
+            self.log(self._startup_info)
+            self._startup_info = ""
         if self._mode in allowed:
             return True
         self.log_error(f"{self.CALLS[call]} is not allowed in mode '{self._mode}' (allowed in: "

@@ -2,7 +2,9 @@
 
 Each FMU is one script (a registration-only slave class) plus the packages it imports, bundled
 into ``resources/``. The script names are unique across FMUs because all FMUs loaded in one
-process share one embedded interpreter, and with it ``sys.modules``.
+process share one embedded interpreter, and with it ``sys.modules``. The packages are bundled
+as :mod:`orchestrator.compile_core` stages them: their ``.py`` files and, where a C compiler is
+found, the compiled model core beside them.
 """
 from __future__ import annotations
 
@@ -39,29 +41,44 @@ OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
 log = logging.getLogger(__name__)
 
 
-def build_fmu(name: str, out: Path | str = "dist") -> Path:
-    """Build the FMU ``name`` (a key of :data:`FMUS`) into the folder ``out``; its path."""
+def build_fmu(name: str, out: Path | str = "dist", core=None) -> Path:
+    """Build the FMU ``name`` (a key of :data:`FMUS`) into the folder ``out``; its path.
+
+    ``core`` is the :class:`orchestrator.compile_core.Core` of this build (what it compiles is
+    shared by the FMUs built with it); by default one for this FMU alone, compiled if it can be.
+    """
     from pythonfmu import FmuBuilder
+
+    from orchestrator.compile_core import Core
 
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
     script, packages = FMUS[name]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    project_files = [ROOT / p for p in packages]
     if str(ROOT) not in sys.path:  # the builder imports the script to write its XML
         sys.path.insert(0, str(ROOT))
-    with contextlib.redirect_stdout(io.StringIO()):
-        path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
-                                    project_files=project_files, **OPTIONS)
-    log.info("built %s", path)
+    with contextlib.ExitStack() as stack:
+        if core is None:
+            core = stack.enter_context(Core())
+        # the packages as copied (with their compiled modules) into a temporary folder
+        project_files = core.project_files(name, [ROOT / p for p in packages],
+                                           [ROOT / s for s, _ in FMUS.values()])
+        with contextlib.redirect_stdout(io.StringIO()):
+            path = FmuBuilder.build_FMU(ROOT / script, dest=out / f"{name}.fmu",
+                                        project_files=project_files, **OPTIONS)
+        log.info("built %s: %s", path, core.summary(name))
+        for warning in core.warnings(name):  # a module that could not be compiled or loaded
+            log.warning("%s.fmu: %s", name, warning)
     return Path(path)
 
 
 def sources(name: str) -> list[Path]:
-    """The files the FMU ``name`` is built from: its script and its bundled packages' modules."""
+    """The files the FMU ``name`` is built from: its script and its bundled packages' modules
+    (and their ``.pxd`` type declarations, which the compiled core is built with)."""
     script, packages = FMUS[name]
-    return [ROOT / script] + [f for p in packages for f in sorted((ROOT / p).glob("*.py"))]
+    return [ROOT / script] + [f for p in packages for pattern in ("*.py", "*.pxd")
+                              for f in sorted((ROOT / p).glob(pattern))]
 
 
 def is_stale(name: str, out: Path | str) -> bool:
@@ -77,13 +94,17 @@ def is_stale(name: str, out: Path | str) -> bool:
 FMI_VERSIONS = {"2": ("2",), "3": ("3",), "both": ("2", "3")}
 
 
-def build_all(out: Path | str = "dist", names=None, fmi: str = "2") -> list[Path]:
-    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out`` as FMI ``fmi``
-    (a key of :data:`FMI_VERSIONS`)."""
+def build_all(out: Path | str = "dist", names=None, fmi: str = "2", core=None) -> list[Path]:
+    """Build every FMU of :data:`FMUS` (or those in ``names``) into ``out`` as FMI ``fmi`` (a
+    key of :data:`FMI_VERSIONS`), with one ``core`` (:func:`build_fmu`; by default compiled if
+    it can be): both FMI versions bundle the same model core."""
     from orchestrator.build_fmi3 import build_fmu3
+    from orchestrator.compile_core import Core
 
     if fmi not in FMI_VERSIONS:
         raise ValueError(f"FMI version {fmi!r} is not one of {', '.join(FMI_VERSIONS)}")
     builders = {"2": build_fmu, "3": build_fmu3}
-    return [builders[version](name, out) for version in FMI_VERSIONS[fmi]
-            for name in (names or FMUS)]
+    with contextlib.ExitStack() as stack:
+        core = core or stack.enter_context(Core())
+        return [builders[version](name, out, core) for version in FMI_VERSIONS[fmi]
+                for name in (names or FMUS)]

@@ -69,8 +69,10 @@ def output_folder(out: Path | str) -> Path:
     return Path(out) / SUBFOLDER
 
 
-def build_fmu3(name: str, out: Path | str = "dist") -> Path:
-    """Build the FMU ``name`` as FMI 3.0 into ``out/fmi3``; its path."""
+def build_fmu3(name: str, out: Path | str = "dist", core=None) -> Path:
+    """Build the FMU ``name`` as FMI 3.0 into ``out/fmi3``; its path. ``core``: the
+    :class:`orchestrator.compile_core.Core` whose staged packages (with their compiled modules)
+    are bundled, as for FMI 2.0; by default the packages' sources as they are."""
     from pythonfmu3 import FmuBuilder
     import pythonfmu
 
@@ -90,7 +92,10 @@ def build_fmu3(name: str, out: Path | str = "dist") -> Path:
         binding.mkdir()
         for source in Path(pythonfmu.__file__).parent.glob("*.py"):
             shutil.copy2(source, binding)
-        project_files = [ROOT / p for p in packages] + [binding]
+        sources = [ROOT / p for p in packages]
+        if core is not None:
+            sources = core.project_files(name, sources, [ROOT / s for s, _ in FMUS.values()])
+        project_files = list(sources) + [binding]
         if Path(script).parts[0] not in packages:  # a top-level script: bundle it too
             project_files.append(ROOT / script)
         with contextlib.redirect_stdout(io.StringIO()):

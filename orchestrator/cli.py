@@ -192,13 +192,20 @@ def _sensors_argument(parser):
 # ---- subcommands ----------------------------------------------------------------------------
 @command("build", "build AgcPlant.fmu and the three controller FMUs")
 def _build(args):
+    from orchestrator.compile_core import Core
+
     start = time.perf_counter()
-    try:
-        paths = builder.build_all(args.out, fmi=args.fmi)
-    except Exception as error:  # noqa: BLE001
-        raise CosimError(f"build failed: {error}") from error
-    for path in paths:
-        print(path)
+    with Core(pure_python=args.pure_python) as core:
+        if core.reason and not args.pure_python:
+            print(f"no compiled core ({core.reason}): building pure-Python FMUs",
+                  file=sys.stderr)
+        try:
+            paths = builder.build_all(args.out, fmi=args.fmi, core=core)
+        except Exception as error:  # noqa: BLE001
+            raise CosimError(f"build failed: {error}") from error
+        for path in paths:
+            print(path)
+            print(f"{path.parent.name}/{path.name}: {core.summary(path.stem)}", file=sys.stderr)
     print(f"built {len(paths)} FMUs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
 
@@ -208,6 +215,8 @@ def _build_arguments(p):
                    help=f"output folder (default {DEFAULT_FMUS}/)")
     p.add_argument("--fmi", choices=tuple(builder.FMI_VERSIONS), default="2",
                    help="FMI version: 2 (default) into OUT/, 3 into OUT/fmi3/, or both")
+    p.add_argument("--pure-python", action="store_true",
+                   help="bundle the model as Python source only, even with a C compiler")
 
 
 @command("run", "run one scenario with one controller")
