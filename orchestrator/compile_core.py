@@ -33,11 +33,17 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-#: The packages whose modules are the model core (plant physics, controller laws, prefilter, the
-#: controller slave glue); all their modules are compiled but ``__init__`` and the FMU scripts.
+#: The packages whose modules are the model core (plant physics, sensors, stand, controller
+#: laws, prefilter); all their modules are compiled but ``__init__``, the FMU scripts and the
+#: slave classes (:data:`SLAVE_MODULES`).
 #: ``fmu_common`` (the FMI layer) is not: its pythonfmu workaround reads the caller's frame in
 #: ``__init_subclass__``, and a compiled function has no frame.
 COMPILED_PACKAGES = ("fmu_plant", "fmu_controller")
+#: Modules of those packages that hold slave classes stay source: the FMI 3.0 build derives each
+#: FMU's version-neutral model from its FMI 2.0 class (fmu_common.core.model_of) by rebinding
+#: the zero-argument ``super()`` of its methods, and a compiled method has no such cell
+#: ("super(type, obj): obj must be an instance or subtype of type"). They are glue, not hot.
+SLAVE_MODULES = ("controller_slave.py",)
 #: Cython directives: Python semantics kept (a division by zero raises, integers are inferred
 #: only where safe); ``cpow``: ``**`` of C doubles is C ``pow``, which CPython's float power
 #: calls too (without it Cython 3 takes a complex power, which rounds differently; a negative
@@ -81,9 +87,10 @@ def compiler_problem() -> str:
 
 
 def modules(package_dir: Path, scripts=()) -> list[Path]:
-    """The modules of ``package_dir`` to compile: every ``.py`` but ``__init__`` and ``scripts``
-    (an FMU script must stay source: the pythonfmu binary reads and re-executes its text)."""
-    skip = {Path(s).name for s in scripts} | {"__init__.py"}
+    """The modules of ``package_dir`` to compile: every ``.py`` but ``__init__``, ``scripts``
+    (an FMU script must stay source: the pythonfmu binary reads and re-executes its text) and
+    :data:`SLAVE_MODULES`."""
+    skip = {Path(s).name for s in scripts} | {"__init__.py"} | set(SLAVE_MODULES)
     return [f for f in sorted(package_dir.glob("*.py")) if f.name not in skip]
 
 

@@ -186,7 +186,8 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
     with compile_core.Core() as core:
         files = core.project_files("Stale", [package], [ROOT / build.FMUS[build.PLANT][0]])
         warnings = core.warnings("Stale")
-        assert core.summary("Stale").startswith("pure-Python core (compilation failed")
+        # the package's other modules (sensors, stand, ...) stay compiled
+        assert core.summary("Stale").endswith("pure Python: fmu_plant.physics)")
         bundled = {f.name for f in files[0].iterdir()}
     assert len(warnings) == 1 and warnings[0].startswith(
         "fmu_plant.physics stays pure Python: compilation failed: ")
