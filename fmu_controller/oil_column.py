@@ -13,6 +13,7 @@ one sample and the held ``(q, F)`` it predicts the next sample (:func:`predict`)
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 
@@ -42,13 +43,19 @@ def model_rows(p, dt):
 
 def flow_and_force(p, x0, xdot0, p0, x1, xdot1, p1, dt):
     """Delivered flow ``q`` [m3/s] and lumped force ``F`` [N], each held over ``[t, t+dt]``,
-    from the measurements at both ends (the volume and ``xdot`` rows solved for ``(q, F)``)."""
+    from the measurements at both ends (the volume and ``xdot`` rows solved for ``(q, F)``).
+
+    ``(nan, nan)`` when the two rows are singular in floating point (absurd nominal values, such
+    as ``A_c = C_t = 1e12``, found by the property tests): the law's command is then not finite,
+    and the FMU layer refuses the step with the state kept instead of raising."""
     A_c = p["A_c"]
     k_p = 4.0 * p["beta_e"] / p["V_t"]
     _, b, _, a = rows(A_c, p["m_c"], k_p, p["C_t"], dt)
     ra = A_c * x1 + p1 / k_p - (a[0] * x0 + a[1] * xdot0 + a[2] * p0)
     rb = xdot1 - (b[0] * x0 + b[1] * xdot0 + b[2] * p0)
     det = a[3] * b[4] - a[4] * b[3]
+    if det == 0.0 or det != det:
+        return math.nan, math.nan
     return (ra * b[4] - a[4] * rb) / det, (a[3] * rb - ra * b[3]) / det
 
 

@@ -45,3 +45,16 @@ def test_volume_row_is_the_combination_of_the_x_and_p_L_rows():
     no_leak = oil_column.rows(P["A_c"], P["m_c"], k_p, 0.0, 1e-3)[3]
     assert no_leak == pytest.approx((P["A_c"], 0.0, 1.0 / k_p, 1e-3, 0.0), rel=1e-12,
                                     abs=1e-15)   # rounding of a 1e-4 scale
+
+
+def test_singular_rows_give_nan_not_an_exception():
+    """Regression (a property-test hunt): with A_c = C_t = 1e12 and a 1 us step the two rows are
+    singular in floating point; flow_and_force gave a ZeroDivisionError (a logged traceback in
+    the FMU)."""
+    import math
+
+    p = dict(P, A_c=1e12, C_t=1e12, V_t=4e-3)
+    _, b, _, a = oil_column.model_rows(p, 1e-6)
+    assert a[3] * b[4] - a[4] * b[3] == 0.0     # the case: singular in floating point
+    q, F = oil_column.flow_and_force(p, 0.0, 0.0, 0.0, 1e-6, 1e-3, 1e3, 1e-6)
+    assert math.isnan(q) and math.isnan(F)
