@@ -159,6 +159,13 @@ def limit_cycle(t, e, v, t_from: float, x_d=None, v_pp: float = LC_V_PP,
     return out
 
 
+def oscillates(t, e, v, x_d=None, tol: float = TOLERANCE) -> bool:
+    """:func:`limit_cycle` over the last :data:`LC_WINDOW` s of a run: the one score of
+    oscillation that run, compare, report, sweep and the tests use."""
+    t = np.asarray(t, float)
+    return limit_cycle(t, e, v, t[-1] - LC_WINDOW, x_d=x_d, tol=tol)["cycle"]
+
+
 def load_response(t, e, t_load: float, tol: float = TOLERANCE) -> tuple[float, float]:
     """``(peak |e| from t_load on, time from t_load until |e| < tol for good)``."""
     t, e = np.asarray(t, dtype=float), np.asarray(e, dtype=float)
@@ -188,7 +195,7 @@ def closed_loop(t, x, x_d, v, t_load: float | None = None, tol: float = TOLERANC
         "peak_abs_v_V": peak_abs(v),
         "iae_m_s": iae(t[before], e[before]),
         "chatter_rms_V": chatter_rms(t, v, t_rest - CHATTER_SPAN, t_rest),
-        "limit_cycle": limit_cycle(t, e, v, t[-1] - LC_WINDOW, x_d=x_d, tol=tol)["cycle"],
+        "limit_cycle": oscillates(t, e, v, x_d, tol),
     }
     if t_load is not None:
         out["load_peak_abs_e_m"], out["load_recovery_s"] = load_response(t, e, t_load, tol)

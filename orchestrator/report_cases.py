@@ -140,25 +140,10 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
 
 
 # ---- measures -----------------------------------------------------------------------------
-#: samples of the moving average that takes sensor noise out of v before the limit-cycle test
-LC_SMOOTHING = 5
-
-
-def limit_cycle_under_noise(t, e, v) -> bool:
-    """:func:`metrics.limit_cycle` over the last LC_WINDOW s on v averaged over LC_SMOOTHING
-    samples: white noise of deviation sigma swings by about 6.5 sigma over 500 samples (36 mV
-    at the realistic sensors' 5.5 mV), its 5-sample average by about 2.9 sigma, while a relay or
-    a cycle below 100 Hz (a 1 ms loop cannot hold a faster one) keeps its swing."""
-    t, e, v = (np.asarray(a, float) for a in (t, e, v))
-    n = LC_SMOOTHING
-    smooth = np.convolve(v, np.ones(n) / n, mode="valid")
-    return metrics.limit_cycle(t[n - 1:], e[n - 1:], smooth, t[-1] - LC_WINDOW)["cycle"]
-
-
 def run_metrics(t, x, x_d, v, t_load=None) -> dict:
     """:func:`metrics.closed_loop` plus |e| at 2.2 and 2.5 s, the drive's standard deviation
     over the last second at rest, the RMS of e after the first second, chattering after the
-    load; the limit cycle judged with :func:`limit_cycle_under_noise`."""
+    load (the limit cycle is :func:`metrics.oscillates`, judged with the reference at rest)."""
     t, x, x_d, v = (np.asarray(a, float) for a in (t, x, x_d, v))
     m = metrics.closed_loop(t, x, x_d, v, t_load)
     e = x - x_d
@@ -166,7 +151,6 @@ def run_metrics(t, x, x_d, v, t_load=None) -> dict:
     t_rest = t_load if t_load is not None else t[-1] + 1e-9
     m["drive_std_V"] = float(np.std(v[(t >= t_rest - 1.0) & (t < t_rest)]))
     m["rms_e_after_1s_m"] = float(np.sqrt(np.mean(e[t >= 1.0] ** 2)))
-    m["limit_cycle"] = limit_cycle_under_noise(t, e, v)
     if t_load is not None:
         m["load_chatter_rms_V"] = chatter_rms(t, v, t_load + LOAD_CHATTER_AFTER)
     return m

@@ -9,10 +9,9 @@ the coupling: the controller runs at its defaults everywhere. The FMUs are then 
 same trajectories in the project's master (to 1e-12 m), so every target holds for them too.
 
 Measures: "drive std at rest" is the standard deviation of ``v`` over the last second before
-the load step or the end; "no limit cycle" is the report's
-(:func:`orchestrator.report_cases.limit_cycle_under_noise`: ``|e|`` leaves 1 um at most once
-over the last 0.5 s and ``v``, averaged over 5 samples to take out the sensor noise, does not
-swing by more than 50 mV with sustained sign changes).
+the load step or the end; "no limit cycle" is the one score of :func:`orchestrator.metrics.
+oscillates` (over the last 0.5 s, the error swinging by more than 2 um or the command by more
+than 50 mV, periodically and without decaying: sensor noise is not periodic).
 """
 from __future__ import annotations
 
@@ -28,7 +27,6 @@ from fmu_controller import adaptive, pid
 from fmu_plant import physics, sensors
 from orchestrator import metrics
 from orchestrator.direct import COUPLINGS, simulate
-from orchestrator.report_cases import limit_cycle_under_noise
 
 PLANT = physics.DEFAULTS
 STEP = 0.5e-3              # m
@@ -71,7 +69,7 @@ def measures(r, t_load=None):
     out = dict(peak=metrics.peak_abs(e[before]), settled=metrics.settle_time(t[before],
                                                                             e[before], TOL),
                drive_std=float(np.std(v[rest])),
-               cycle=limit_cycle_under_noise(t, e, v))
+               cycle=metrics.oscillates(t, e, v))
     if t_load is not None:
         out["load_peak"], out["load_back"] = metrics.load_response(t, e, t_load, TOL)
     return out

@@ -182,3 +182,14 @@ def test_real_loops_on_a_sine_set_point_are_not_limit_cycles(fmu_dir, controller
         lc = metrics.limit_cycle(settled.time, e, settled["controller.v"] + noisy - v,
                                  2.5, x_d=settled["controller.x_d"])
         assert lc["judged"] and lc["v_pp"] > metrics.LC_V_PP and not lc["cycle"], lc
+
+
+def test_oscillates_is_limit_cycle_over_the_last_window():
+    """The convenience every caller uses is the one score over the last LC_WINDOW s."""
+    t = np.arange(0.0, 3.0 + 5e-4, 1e-3)
+    relay = 0.3 * np.sign(np.sin(2 * np.pi * 20 * t))
+    e = np.zeros_like(t)
+    assert metrics.oscillates(t, e, relay)
+    assert metrics.oscillates(t, e, relay) == metrics.limit_cycle(
+        t, e, relay, t[-1] - metrics.LC_WINDOW)["cycle"]
+    assert not metrics.oscillates(t, e, np.where(t < 2.4, relay, 0.0))  # stopped before the window

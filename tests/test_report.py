@@ -71,7 +71,7 @@ def measured(t, e, v, t_load=None):
     rest = (t >= t_rest - 1.0) & (t < t_rest)
     before = t < t_rest
     return dict(peak=np.max(np.abs(e[before])), settled=settled_from(t[before], e[before]),
-                std=np.std(v[rest]), cycle=rc.limit_cycle_under_noise(t, e, v),
+                std=np.std(v[rest]), cycle=metrics.oscillates(t, e, v),
                 rms=np.sqrt(np.mean(e[t >= 1.0] ** 2)))
 
 
@@ -170,7 +170,7 @@ def test_model_error_and_load_numbers_are_those_of_the_csv(quick, fmu_dir):
         assert row["load: peak abs e [um]"] == rc.fmt_um(peak)
         recovery = settled_from(t[after], e[after]) - t_load
         assert row["load: back within 1 um after [s]"] == rc.fmt_s(recovery)
-        cycle = rc.limit_cycle_under_noise(t, e, v)
+        cycle = metrics.oscillates(t, e, v)
         assert row["load target met"] == rc.yes(peak <= 36e-6 and recovery <= 0.1
                                                 and not cycle)
     # the account's physical floor, from the plant's own start values

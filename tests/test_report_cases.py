@@ -10,7 +10,7 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator import report_cases as rc
+from orchestrator import metrics, report_cases as rc
 from orchestrator.build import CONTROLLERS
 from orchestrator.cli import gain_set
 from orchestrator.fmi import CosimError
@@ -238,9 +238,9 @@ def test_noise_is_no_limit_cycle_but_a_relay_is():
     t = np.arange(0.0, 3.0 + DT / 2, DT)
     noise = 0.01 * np.random.default_rng(1).standard_normal(t.size)
     assert np.ptp(noise[t >= 2.5]) > 0.05
-    assert not rc.limit_cycle_under_noise(t, np.zeros_like(t), noise)
+    assert not metrics.oscillates(t, np.zeros_like(t), noise)
     relay = 0.3 * np.sign(np.sin(2 * np.pi * 20 * t))
-    assert rc.limit_cycle_under_noise(t, np.zeros_like(t), relay + noise)
+    assert metrics.oscillates(t, np.zeros_like(t), relay + noise)
 
 
 def test_load_chatter_is_measured_after_the_recovery_window():
