@@ -8,13 +8,15 @@ the set-up position, the gauge controller on the stand's force and the PID on x_
 
 Wiring (the gap closes as the piston extends; the plant applies ``F + k_F (x - x_F)``)::
 
-    plant.x -> stand.x, controller.x                stand.F   -> plant.F_load, gauge.F_m
-    plant.xdot -> controller.xdot                    stand.k_F -> plant.k_load
+    plant.x -> stand.x, plant.x_m -> controller.x    stand.F   -> plant.F_load, gauge.F_m
+    plant.xdot_m -> controller.xdot                  stand.k_F -> plant.k_load
     stand.x_F -> gauge.x (the position F was solved at: a consistent pair)
-    plant.p_L  -> controller.p_L                     stand.x_F -> plant.x_load
+    plant.p_L_m -> controller.p_L                    stand.x_F -> plant.x_load
     controller.v -> plant.v                          stand.h_gauge -> gauge.h_gauge
     gauge.x_ref -> controller.x_ref                  stand.s_strip -> gauge.s_strip
-    (force mode: stand.F -> force.F_m, plant.p_L -> force.p_L, force.v -> plant.v)
+    (force mode: stand.F -> force.F_m, plant.p_L_m -> force.p_L, force.v -> plant.v)
+    (the plant's measured outputs: its sensors, ideal unless a sensor set is given; the stand
+    is coupled to the true position)
 """
 from __future__ import annotations
 
@@ -32,8 +34,8 @@ STAND_FMUS = ("AgcPlant", "PidController", "RollStand", "GaugeController", "Forc
 #: the PID's reference prefilter in the stand: fast enough for the gauge loop (default 10 rad/s)
 PID_START = {"ref_omega": 100.0}
 FIXED_GAP_WIRING = (
-    ("plant.x", "controller.x"), ("plant.xdot", "controller.xdot"),
-    ("plant.p_L", "controller.p_L"), ("controller.v", "plant.v"),
+    ("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
+    ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v"),
     ("plant.x", "stand.x"), ("stand.F", "plant.F_load"), ("stand.k_F", "plant.k_load"),
     ("stand.x_F", "plant.x_load"),
     ("stand.F", "gauge.F_m"), ("stand.x_F", "gauge.x"), ("stand.h_gauge", "gauge.h_gauge"),
@@ -42,7 +44,7 @@ FIXED_GAP_WIRING = (
 FORCE_WIRING = (
     ("plant.x", "stand.x"), ("stand.F", "plant.F_load"), ("stand.k_F", "plant.k_load"),
     ("stand.x_F", "plant.x_load"),
-    ("stand.F", "force.F_m"), ("plant.p_L", "force.p_L"), ("force.v", "plant.v"),
+    ("stand.F", "force.F_m"), ("plant.p_L_m", "force.p_L"), ("force.v", "plant.v"),
 )
 
 
