@@ -1,10 +1,11 @@
 """Issue 12's step targets for the adaptive controller at its defaults in ecos (Vico ecos,
 via ecospy): a Jacobi master, nothing set for its coupling.
 
-ecos applies a parameter set of an SSP only when one is named at ``init``, and only that one:
-from the exported ``.ssp`` the controller's set (the set-point) is named and the plant runs
-with its default, ideal sensors; the realistic sensors go in through a structure built by hand
-with one parameter set for both instances. Both runs follow the project's Jacobi master.
+ecos applies a parameter set of an SSP only when one is named at ``init``; the exported ``.ssp``
+therefore carries each FMU's start values in its own copy of the FMU (orchestrator.ssp), so a
+plain ``init`` runs the exported experiment: the realistic sensors and the set-point. A
+structure built by hand with one named parameter set for both instances is the other way in.
+Both runs follow the project's Jacobi master.
 """
 from __future__ import annotations
 
@@ -48,14 +49,14 @@ def check_targets(run):
     assert abs(run["plant::x"][-1] - X_REF) < 1e-6
 
 
-def test_ecos_from_the_exported_ssp(fmu_dir, tmp_path):
+def test_ecos_from_the_exported_ssp_with_a_plain_init(fmu_dir, tmp_path):
     plant = require_fmu(fmu_dir, "AgcPlant")
     controller = require_fmu(fmu_dir, "AdaptiveBacksteppingController")
-    system = agc_system(plant, controller)
+    system = agc_system(plant, controller, plant_start=sensors.SENSOR_SETS["realistic"])
     path = ssp.export_ssp(system, tmp_path / "loop.ssp", stop_time=STOP, step_size=STEP,
                           inputs={"controller.x_ref": X_REF})
     simulation = ecospy.EcosSimulation(step_size=STEP, ssp_path=str(path))
-    simulation.init(parameter_set="controller-parameters")
+    simulation.init()   # plain: no parameter set named
     run = stepped(simulation)
     check_targets(run)
     assert np.allclose(run["plant::x"], fmpy_jacobi(system), rtol=0.0, atol=1e-12)
