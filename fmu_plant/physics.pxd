@@ -1,7 +1,15 @@
 # Cython types for fmu_plant/physics.py (an "augmenting .pxd": the .py stays plain Python and
-# the fallback). Only the hot path is typed: advance(), the RK4 loop on C doubles. If a name
-# below no longer matches physics.py, the module fails to compile and is bundled as Python
-# with a warning from `agc-cosim build` (orchestrator/compile_core.py): update this file then.
+# the fallback). Only the hot path is typed: advance(), the RK4 loop with its step control on C
+# doubles, and the two helpers it calls once per step. If a name below no longer matches
+# physics.py, the module fails to compile and is bundled as Python with a warning from
+# `agc-cosim build` (orchestrator/compile_core.py): update this file then.
+#
+# Bit-exact with the .py (no cdivision, no fast-math; `**` of two doubles is C pow by the cpow
+# directive, as CPython's float power). n_left is a double, not a C integer: it holds
+# ceil(t_left / h), integral and exact as a double, and in a step that will be refused h can be
+# so short that it exceeds any C integer (Python's int would not overflow; a double gives the
+# same quotients t_left / n_left and the same n_left == 1 tests). tries is bounded by
+# MAX_SUBSTEPS + 1.
 import cython
 
 @cython.locals(x_c=cython.double, xdot=cython.double, p_L=cython.double, z=cython.double,
@@ -9,13 +17,25 @@ import cython
                x_load=cython.double, A_c=cython.double, m_c=cython.double, C_t=cython.double,
                sigma0=cython.double, sigma1=cython.double, sigma2=cython.double,
                F_c=cython.double, dF=cython.double, inv_vs=cython.double, expo=cython.double,
-               k_p=cython.double, q_L=cython.double, n=cython.Py_ssize_t, h=cython.double,
-               h2=cython.double, h6=cython.double, w=cython.double, a=cython.double,
+               r_cap=cython.double, k_p=cython.double, q_L=cython.double,
+               h_cap=cython.double, s_b=cython.double, b_step=cython.double,
+               n_left=cython.double, h_plan=cython.double, t_left=cython.double,
+               tries=cython.Py_ssize_t, replan=cython.bint,
+               w=cython.double, a=cython.double, r=cython.double, acc=cython.double,
+               h=cython.double, a_limit=cython.double, h2=cython.double, h6=cython.double,
                zz=cython.double, pp=cython.double, x2=cython.double, x3=cython.double,
+               a2=cython.double, a3=cython.double, a4=cython.double,
                zd1=cython.double, zd2=cython.double, zd3=cython.double, zd4=cython.double,
                vd1=cython.double, vd2=cython.double, vd3=cython.double, vd4=cython.double,
                pd1=cython.double, pd2=cython.double, pd3=cython.double, pd4=cython.double)
 cpdef tuple advance(x, u, double dt, params)
+
+# the step control's bounds, once per advance() call
+@cython.locals(k_load=cython.double, k_p=cython.double, omega=cython.double,
+               damping=cython.double)
+cpdef tuple stiffness_bounds(u, params)
+@cython.locals(omega=cython.double, damping=cython.double, h=cython.double)
+cpdef double largest_substep(u, params)
 
 # the output map's helpers, called once per step by the FMU
 cpdef double dead_zone(double v, double m_r, double m_l, double b_r, double b_l)

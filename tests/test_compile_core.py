@@ -48,6 +48,13 @@ def run_child(mode: str, fmu_dir: Path, tmp_path: Path):
         return {k: data[k] for k in data.files}, info["modules"], info["messages"]
 
 
+def model_modules(modules: dict) -> list[str]:
+    """The files of the loaded model modules, without the slave modules that stay source
+    (compile_core.SLAVE_MODULES)."""
+    slaves = {Path(m).stem for m in compile_core.SLAVE_MODULES}
+    return [path for name, path in modules.items() if name.rsplit(".", 1)[-1] not in slaves]
+
+
 @pytest.fixture(scope="module")
 def report_runs(fmu_dir, pure_fmu_dir, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("core_runs")
@@ -93,7 +100,7 @@ def test_build_leaves_the_source_tree_untouched(fmu_dir):
 @needs_compiler
 def test_compiled_fmus_run_the_compiled_core_and_say_so(report_runs):
     (_, modules, messages), _ = report_runs
-    assert modules and all(path.endswith(".so") for path in modules.values()), modules
+    assert modules and all(path.endswith(".so") for path in model_modules(modules)), modules
     cores = [m for m in messages if m.startswith("model core:")]
     assert len(cores) == 2 and all("compiled (Cython" in m and "pure Python" not in m
                                    for m in cores), messages
@@ -170,7 +177,7 @@ def test_compiled_and_pure_cores_agree_bit_for_bit_on_the_report_runs(report_run
 def test_compiled_core_in_libcosim_matches_the_pure_core(fmu_dir, pure_fmu_dir, tmp_path):
     compiled, modules, _ = run_child("libcosim", fmu_dir, tmp_path)
     pure, _, _ = run_child("libcosim", pure_fmu_dir, tmp_path)
-    assert all(path.endswith(".so") for path in modules.values())
+    assert all(path.endswith(".so") for path in model_modules(modules))
     assert compiled.keys() == pure.keys() and len(compiled) == 12
     assert all(np.array_equal(compiled[k], pure[k]) for k in pure), (compiled, pure)
 
@@ -184,7 +191,8 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
     pxd.write_text(pxd.read_text().replace("cpdef tuple advance(x, u, double dt, params)",
                                            "cpdef tuple advance(x, u, double dt, params, extra)"))
     with compile_core.Core() as core:
-        files = core.project_files("Stale", [package], [ROOT / build.FMUS[build.PLANT][0]])
+        files = core.project_files("Stale", [package],
+                                   [ROOT / script for script, _ in build.FMUS.values()])
         warnings = core.warnings("Stale")
         # the package's other modules (sensors, stand, ...) stay compiled
         assert core.summary("Stale").endswith("pure Python: fmu_plant.physics)")
@@ -193,7 +201,8 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
         "fmu_plant.physics stays pure Python: compilation failed: ")
     assert "fmu_plant/physics.py:" in warnings[0]  # where, as Cython says it
     assert warnings[0].endswith("(is fmu_plant/physics.pxd up to date with physics.py?)")
-    assert "physics.py" in bundled and not [n for n in bundled if n.endswith(".so")]
+    assert "physics.py" in bundled
+    assert not [n for n in bundled if n.startswith("physics") and n.endswith(".so")]
 
 
 def test_no_compiler_is_detected_and_the_build_says_so(monkeypatch, capsys, tmp_path):
