@@ -158,7 +158,7 @@ class Report:
         return table(["configuration", "step", "paper: peak abs e [um]", "ours: peak abs e [um]",
                       "paper: settled from [s]", "ours: settled from [s]", "t [s]",
                       "paper: abs e(t) [um]", "ours: abs e(t) [um]", "ours: drive std [mV]",
-                      "limit cycle", "issue 12 step target met"], rows)
+                      "limit cycle", "step target met"], rows)
 
     def model_summary(self) -> list[str]:
         rows = []
@@ -453,7 +453,7 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
     lead = Config("adaptive", "default", "gauss-seidel", "realistic")
     estimates = [(t, p) for t, p in figs if p.name == "estimates.png"]
     lines = _header(argv, wall, n) + [
-        "## Issue 12's targets with realistic sensors, in every master", "",
+        "## The targets with realistic sensors, in every master", "",
         "The adaptive controller at its defaults (nothing set for the master), the plant with "
         "the realistic sensor set (fmu_plant.sensors: encoder 0.1 um with 0.05 um noise, "
         "velocity from the encoder, 40 kPa pressure noise; seed 1: tests/test_control_targets.py "

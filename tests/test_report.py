@@ -60,7 +60,7 @@ def settled_from(t, e):
     return t[0] if bad.size == 0 else math.inf if bad[-1] == len(t) - 1 else t[bad[-1] + 1]
 
 
-LEAD = "Issue 12's targets with realistic sensors, in every master"
+LEAD = "The targets with realistic sensors, in every master"
 BESIDE = "Beside the PID and backstepping, same sensors, same masters"
 JACOBI = "adaptive / default / jacobi / realistic sensors"
 
@@ -141,7 +141,7 @@ def test_nominal_numbers_are_those_of_the_csv(quick):
         i = int(row["step"] == "step-down")
         assert row["paper: peak abs e [um]"] == rc.fmt_um(rc.PAPER[controller]["peak"][i])
         met = m["peak"] <= 2e-6 and m["settled"] <= 1.0 and not m["cycle"] and m["std"] <= 10e-3
-        assert row["issue 12 step target met"] == rc.yes(met)
+        assert row["step target met"] == rc.yes(met)
 
 
 def test_model_error_and_load_numbers_are_those_of_the_csv(quick, fmu_dir):
