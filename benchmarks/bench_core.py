@@ -145,7 +145,7 @@ def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int) -> dict:
     """``{core: {"rate": samples/s, "sample_s": s, "physics": [files]}}``: one Dask worker, the
     clusters of the two cores alternating for ``rounds`` rounds; medians over the rounds."""
     from loops import sweep_rate
-    from orchestrator import sampling, sweep
+    from orchestrator.studies import sampling, sweep
 
     jobs = {}
     for core, folder in folders.items():

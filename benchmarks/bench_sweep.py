@@ -1,7 +1,7 @@
 """Sweep throughput: samples per second on a local Dask cluster of 1 and of 2 worker processes.
 
 Each sample is the 3 s step-up scenario with the adaptive controller at 1 ms on one parameter
-set of the default model-error ranges (``orchestrator.sweep``, the code of ``agc-cosim sweep``).
+set of the default model-error ranges (``orchestrator.studies.sweep``, the code of ``agc-cosim sweep``).
 Per cluster size: the cluster start-up, a warm-up sample per worker (each loads its FMUs once),
 then ``--samples`` samples timed from submission to the last result (median of ``--repeats``).
 The ratio of the two rates is the scaling; on a shared 2-core machine other processes take their
@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from loops import sweep_rate  # noqa: E402
-from orchestrator import build, sampling, sweep  # noqa: E402
+from orchestrator import build  # noqa: E402
+from orchestrator.studies import sampling, sweep
 
 
 def main():

@@ -57,7 +57,7 @@ class FmpyLoop:
     """(a): the master on instances loaded once; ``run()`` is one 3 s scenario, then a reset."""
 
     def __init__(self, fmu_dir):
-        from orchestrator import sweep
+        from orchestrator.studies import sweep
 
         self.scenario = scenarios.load(SCENARIO)
         self.paths = fmu_dir / f"{build.PLANT}.fmu", fmu_dir / f"{CONTROLLER}.fmu"
@@ -138,7 +138,7 @@ def sweep_rate(workers: int, job, blobs, draws, repeats: int) -> dict:
     """Samples per second of ``draws`` on a local Dask cluster of ``workers`` (median of
     ``repeats``), its start-up time, the median seconds of one sample in its worker, and the
     file each worker loaded ``fmu_plant.physics`` from (which core the sweep ran)."""
-    from orchestrator import sweep
+    from orchestrator.studies import sweep
 
     start = time.perf_counter()
     client, cluster = sweep.start_client(None, workers)

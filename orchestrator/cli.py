@@ -1,7 +1,7 @@
 """The ``agc-cosim`` console script: build, run, compare, scenarios, export-ssp.
 
 Subcommands live in :data:`COMMANDS`; a module adds its own with the :func:`command` decorator
-and by being listed in :data:`PLUGINS` (imported when present), e.g. ``orchestrator.sweep``::
+and by being listed in :data:`PLUGINS` (imported when present), e.g. ``orchestrator.studies.sweep``::
 
     from orchestrator.cli import command
 
@@ -30,7 +30,8 @@ from orchestrator.fmi import CosimError, close_matches
 from orchestrator.system import check_grid
 
 #: modules that register further subcommands; skipped when they do not exist
-PLUGINS = ("orchestrator.sweep", "orchestrator.report", "orchestrator.mill_report")
+PLUGINS = ("orchestrator.studies.sweep", "orchestrator.studies.report",
+           "orchestrator.studies.mill_report")
 LAW_MODULES = {"adaptive": "fmu_controller.adaptive", "backstepping": "fmu_controller.backstepping",
                "pid": "fmu_controller.pid"}
 DEFAULT_FMUS = Path("dist")
@@ -190,7 +191,7 @@ def _sensors_argument(parser):
 
 
 # ---- subcommands ----------------------------------------------------------------------------
-@command("build", "build AgcPlant.fmu and the three controller FMUs")
+@command("build", "build every FMU of the registry (FMI 2.0, 3.0 or both; compiled core if it can)")
 def _build(args):
     from orchestrator.compile_core import Core
 
@@ -244,7 +245,7 @@ def _(parser):
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the run")
 
 
-@command("compare", "run a scenario with all three controllers: CSVs, a figure and metrics")
+@command("compare", "a scenario with all three controllers, or a coil in its four modes: CSVs, a figure, metrics")
 def _compare(args):
     from orchestrator import metrics, plots
 
@@ -275,8 +276,8 @@ def _is_coil(name) -> bool:
 
 
 def _compare_coil(args):
-    """A coil of the roll stand: its four modes side by side (orchestrator.mill_report)."""
-    from orchestrator.mill_report import compare_command
+    """A coil of the roll stand: its four modes side by side (orchestrator.studies.mill_report)."""
+    from orchestrator.studies.mill_report import compare_command
 
     return compare_command(args)
 
@@ -333,7 +334,7 @@ def _export_ssp(args):
 def _export_stand_ssp(args):
     """The whole roll stand of a coil as one SSP (orchestrator.mill.stand_ssp)."""
     from orchestrator import checks, coil, mill
-    from orchestrator.mill_report import ensure_stand_fmus
+    from orchestrator.studies.mill_report import ensure_stand_fmus
 
     if args.stand not in coil.COILS:
         raise CosimError(f"unknown coil {args.stand!r}{close_matches(args.stand, coil.COILS)}; "
@@ -404,7 +405,8 @@ def make_parser() -> argparse.ArgumentParser:
     _load_plugins()
     parser = argparse.ArgumentParser(
         prog="agc-cosim", description="Co-simulation of the pump-controlled AGC cylinder and its "
-        "position controllers (FMI 2.0 Co-Simulation FMUs, fmpy master).")
+        "position controllers, the roll stand and its gauge and force control (FMI 2.0 and 3.0 "
+        "Co-Simulation FMUs, fmpy master).")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="log more (-v: info, -vv: debug, with every FMU message and call "
                              "of the master, the fmu.<instance> loggers)")

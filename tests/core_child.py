@@ -8,7 +8,7 @@ its own, where the FMUs are loaded before anything imports the project's package
     python tests/core_child.py report|report-all|libcosim FMU_DIR OUT.npz
 
 loads the plant and the adaptive controller (their log kept), then runs the report's quick runs
-(``report``: ``orchestrator.report_cases.plan(quick=True)``), all of the report's runs
+(``report``: ``orchestrator.studies.report_cases.plan(quick=True)``), all of the report's runs
 (``report-all``, minutes: not a test, a check to run by hand) or each controller's loop in
 libcosim (``libcosim``), saves every recorded signal into ``OUT.npz`` and prints, as JSON, the
 file each model module was loaded from and the FMUs' first log messages.
@@ -43,8 +43,8 @@ def preload(fmu_dir: Path) -> list[str]:
 
 def report(fmu_dir: Path, quick: bool = True) -> dict:
     """``{"<run slug>|<signal>": values}`` of the report's (quick) runs."""
-    from orchestrator import report_cases as cases
-    from orchestrator.sampling import nominal_values
+    from orchestrator.studies import report_cases as cases
+    from orchestrator.studies.sampling import nominal_values
 
     nominal = nominal_values(fmu_dir / f"{PLANT}.fmu",
                              fmu_dir / "AdaptiveBacksteppingController.fmu")

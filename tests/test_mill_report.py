@@ -1,4 +1,4 @@
-"""orchestrator.mill_report: ``agc-cosim compare --scenario coil-...`` and its files."""
+"""orchestrator.studies.mill_report: ``agc-cosim compare --scenario coil-...`` and its files."""
 import json
 
 import pytest

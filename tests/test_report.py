@@ -1,4 +1,4 @@
-"""agc-cosim report (orchestrator/report.py): the quick report, and the measures it adds.
+"""agc-cosim report (orchestrator/studies/report.py): the quick report, and the measures it adds.
 
 The quick report runs through ``agc-cosim report --quick --csv-dir``; every number of its
 tables is recomputed here from the CSV of the same run (the row's labels name the CSV), with
@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import cli, metrics, report_cases as rc, scenario as scenarios
+from orchestrator import cli, metrics, scenario as scenarios
+from orchestrator.studies import report_cases as rc
 from orchestrator.build import CONTROLLERS, PLANT
 from orchestrator.results import read_csv
-from orchestrator.sampling import nominal_values
+from orchestrator.studies.sampling import nominal_values
 
 DT = 1e-3
 
@@ -203,7 +204,7 @@ def test_every_file_the_report_cites_exists(quick):
     missing = [c for c in sorted(cited) if not (ROOT / c).is_file() and not (out / c).is_file()]
     assert missing == []
     with pytest.raises(ValueError, match="not in the repository"):
-        from orchestrator.report import cite
+        from orchestrator.studies.report import cite
         cite("CONTROL-NOTES.md")
 
 

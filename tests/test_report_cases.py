@@ -1,4 +1,4 @@
-"""The cases of the control-performance report (orchestrator/report_cases.py), without FMUs:
+"""The cases of the control-performance report (orchestrator/studies/report_cases.py), without FMUs:
 configurations and their labels, the plan, the targets of issue 12, the measures on constructed
 signals and the number formats. The report itself (through the FMUs) is tests/test_report.py.
 """
@@ -10,7 +10,8 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator import metrics, report_cases as rc
+from orchestrator import metrics
+from orchestrator.studies import report_cases as rc
 from orchestrator.build import CONTROLLERS
 from orchestrator.cli import gain_set
 from orchestrator.fmi import CosimError
@@ -282,7 +283,7 @@ def test_execute_passes_the_case_and_the_sensors_and_reports_a_refusal(monkeypat
 
 
 def test_run_all_runs_equal_start_values_once(monkeypatch, tmp_path, capsys):
-    from orchestrator import sampling
+    from orchestrator.studies import sampling
 
     calls = []
 

@@ -1,10 +1,10 @@
-"""Parameter ranges and draws (orchestrator.sampling)."""
+"""Parameter ranges and draws (orchestrator.studies.sampling)."""
 import numpy as np
 import pytest
 
 from fmu_plant import physics
 from orchestrator.fmi import CosimError
-from orchestrator.sampling import (DEFAULT_FACTORS, Range, default_ranges, draw, parse_range,
+from orchestrator.studies.sampling import (DEFAULT_FACTORS, Range, default_ranges, draw, parse_range,
                                    unit_samples)
 
 NOMINAL = {f"plant.{k}": v for k, v in physics.DEFAULTS.items()}
@@ -57,7 +57,7 @@ def test_draws_are_reproducible_and_within_the_ranges():
 
 
 def test_default_ranges_never_draw_static_below_coulomb_friction():
-    from orchestrator.sampling import default_ranges, draw
+    from orchestrator.studies.sampling import default_ranges, draw
     from fmu_plant.physics import DEFAULTS
 
     ranges = default_ranges({f"plant.{k}": v for k, v in DEFAULTS.items()})

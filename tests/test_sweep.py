@@ -1,4 +1,4 @@
-"""Sweeps on a local Dask cluster of 2 worker processes (orchestrator.sweep, sweep_report).
+"""Sweeps on a local Dask cluster of 2 worker processes (orchestrator.studies.sweep, sweep_report).
 
 One cluster for the module (it takes seconds to start); the scenarios are cut to 0.3 s.
 """
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import cli, sampling, sweep, sweep_report
+from orchestrator import cli
+from orchestrator.studies import sampling, sweep, sweep_report
 from orchestrator.results import Result
-from orchestrator.sweep_report import Table
+from orchestrator.studies.sweep_report import Table
 
 pytest.importorskip("distributed")
 CONTROLLER = "adaptive"

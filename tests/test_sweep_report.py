@@ -1,4 +1,4 @@
-"""The outputs of a sweep (orchestrator/sweep_report.py) on constructed rows: no Dask, no FMUs.
+"""The outputs of a sweep (orchestrator/studies/sweep_report.py) on constructed rows: no Dask, no FMUs.
 
 Every expected value is derived here from the rows and the documented definitions (nearest-rank
 percentiles, the worst samples first by missed targets, then settle time, then peak |e|).
@@ -13,8 +13,9 @@ import shlex
 import numpy as np
 import pytest
 
-from orchestrator import cli, sweep_report
-from orchestrator.sweep_report import Progress, Table
+from orchestrator import cli
+from orchestrator.studies import sweep_report
+from orchestrator.studies.sweep_report import Progress, Table
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PARAMETERS = ["plant.F_c", "plant.m_c"]

@@ -2,7 +2,7 @@
 
 ``agc-cosim sweep --scenario step-up --controller adaptive --samples 200 [--seed 0]
 [--vary plant.F_c=2000:3500 ...] [--sampling lhs|uniform] [--scheduler tcp://host:port]``
-draws the plant parameter sets up front (:mod:`orchestrator.sampling`; default: the model-error
+draws the plant parameter sets up front (:mod:`orchestrator.studies.sampling`; default: the model-error
 ranges), runs one co-simulation per set and writes into ``--output-dir``:
 
 * ``samples.csv`` (and ``samples.parquet`` when pyarrow is importable): one row per sample,
@@ -37,10 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import build, sampling, sweep_report
+from orchestrator import build
+from orchestrator.studies import sampling, sweep_report
 from orchestrator import scenario as scenarios
 from orchestrator.cli import _sensors_argument, command, ensure_fmus, parse_set, sensor_set
-from orchestrator.sweep_report import Progress, Table
+from orchestrator.studies.sweep_report import Progress, Table
 from orchestrator.fmi import CosimError, close_matches
 
 #: control targets: |e| below metrics.TOLERANCE (1 um) from this time on, and no limit cycle

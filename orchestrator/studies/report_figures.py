@@ -1,4 +1,4 @@
-"""The figures of ``agc-cosim report`` (orchestrator.report): the paper's Figures 5 and 6 and
+"""The figures of ``agc-cosim report`` (orchestrator.studies.report): the paper's Figures 5 and 6 and
 the load step for the default and the paper gains, abs(e) on a log scale, and the adaptive
 controller's estimates over a minute of steps."""
 from __future__ import annotations
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.report_cases import SETTLE_BY
+from orchestrator.studies.report_cases import SETTLE_BY
 
 
 def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:

@@ -1,4 +1,4 @@
-"""The outputs of a sweep (:mod:`orchestrator.sweep`): the table, the progress bar, the summary
+"""The outputs of a sweep (:mod:`orchestrator.studies.sweep`): the table, the progress bar, the summary
 (percentiles, target fraction, failures, worst samples as command lines) and the plots.
 
 Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``): they do not

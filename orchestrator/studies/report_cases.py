@@ -3,7 +3,7 @@ run is measured against issue 12's targets (issue 7's for the paper's comparison
 themselves (in worker processes).
 
 The measures are :mod:`orchestrator.metrics`' (one definition for ``run``, ``report`` and
-``sweep``); the Markdown, the figures and the account are :mod:`orchestrator.report`'s.
+``sweep``); the Markdown, the figures and the account are :mod:`orchestrator.studies.report`'s.
 """
 from __future__ import annotations
 
@@ -197,7 +197,7 @@ def execute(config: Config, case: Case, fmu_dir: Path, nominal: dict, csv_dir=No
 
 def run_all(runs, fmu_dir: Path, csv_dir=None, jobs: int = 1) -> dict:
     """``{(config, case): outcome}``; runs with equal start values are run once."""
-    from orchestrator.sampling import nominal_values
+    from orchestrator.studies.sampling import nominal_values
 
     nominal = nominal_values(fmu_dir / f"{builder.PLANT}.fmu",
                              fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu")

@@ -7,7 +7,7 @@ path of ``agc-cosim compare``: :func:`orchestrator.cli.loop_system`, the scenari
 model-error and load-step tables, the figures and an account of what could not be reproduced.
 Every number of the Markdown comes from the runs (``--csv-dir`` keeps their trajectories).
 
-The cases, their targets and the runs are in :mod:`orchestrator.report_cases`; the measures
+The cases, their targets and the runs are in :mod:`orchestrator.studies.report_cases`; the measures
 (chattering, limit cycle) are :mod:`orchestrator.metrics`'.
 """
 from __future__ import annotations
@@ -26,9 +26,9 @@ import numpy as np
 from orchestrator import build as builder
 from orchestrator.cli import command, ensure_fmus, gain_set
 from orchestrator.fmi import CosimError
-from orchestrator.report_figures import figures
+from orchestrator.studies.report_figures import figures
 
-from orchestrator.report_cases import (
+from orchestrator.studies.report_cases import (
     CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC,
     LC_V_PP, LC_WINDOW, LOAD_PEAK,
     LOAD_RECOVERY, MASTER_NAMES, MASTERS, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY,
@@ -438,7 +438,7 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
 
     ``sensors``: only the runs with this sensor set ("ideal" or "realistic"); default both.
     """
-    from orchestrator.sampling import nominal_values
+    from orchestrator.studies.sampling import nominal_values
 
     start = time.perf_counter()
     ctrl = fmu_dir / f"{builder.CONTROLLERS['adaptive']}.fmu"
