@@ -176,9 +176,11 @@ def loop_rate(model_identifier: str, values: dict) -> tuple[float, str] | None:
     """``(rate in 1/s, how it was found)``: the fastest rate the controller's gains ask of the
     sampled loop, for this project's controllers (None for any other FMU).
 
-    Backstepping (traditional and adaptive): each step's convergence rate k1, k2, k3 is a pole
-    of the error dynamics, so the largest is the rate the loop must be sampled against. PID: the
-    crossover Kp D_p K_m / A_c (the pump's velocity per volt times the position gain).
+    Backstepping (traditional, and the adaptive controller's full-state law, ``state_feedback
+    = 1``): each step's convergence rate k1, k2, k3 is a pole of the error dynamics, so the
+    largest is the rate the loop must be sampled against. PID and the adaptive controller's
+    default (feedforward along the reference with position feedback): the crossover
+    Kp D_p K_m / A_c (the pump's velocity per volt times the position gain).
     """
     try:
         cls = _project_slave(model_identifier)
@@ -188,7 +190,7 @@ def loop_rate(model_identifier: str, values: dict) -> tuple[float, str] | None:
         return None
     p = {spec.name: spec.start for spec in cls(instance_name="check").PARAMETERS}
     p.update(values)
-    if all(k in p for k in ("k1", "k2", "k3")):
+    if all(k in p for k in ("k1", "k2", "k3")) and p.get("state_feedback", 1.0) != 0.0:
         name = max(("k1", "k2", "k3"), key=lambda k: p[k])
         return float(p[name]), f"{name} = {p[name]:g} 1/s"
     if all(k in p for k in ("Kp", "D_p", "K_m", "A_c")):

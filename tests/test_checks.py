@@ -70,13 +70,16 @@ def test_scenario_inputs_against_the_fmus(loop):
 def test_loop_rate_and_step_warning(fmu_dir):
     rate, how = checks.loop_rate("PidController", {})
     assert rate == pytest.approx(8e4 * 1.9e-5 * 5.0 / 0.113354) and "crossover" in how
-    assert checks.loop_rate("AdaptiveBacksteppingController", {})[0] == 410.0   # k3
+    # the adaptive default feeds the position back like the PID; its full-state law: k3
+    assert checks.loop_rate("AdaptiveBacksteppingController", {}) == (rate, how)
+    assert checks.loop_rate("AdaptiveBacksteppingController", {"state_feedback": 1.0})[0] == 410.0
     assert checks.loop_rate("BacksteppingController", {"k2": 500.0}) == (500.0, "k2 = 500 1/s")
     assert checks.loop_rate("TestPController", {}) is None
     system = agc_system(require_fmu(fmu_dir, PLANT),
                         require_fmu(fmu_dir, CONTROLLERS["adaptive"]))
     assert checks.step_warning(system, 1e-3) is None
-    assert "below 0.00244 s" in checks.step_warning(system, 0.01)
+    assert checks.step_warning(system, 0.01) is None
+    assert "below 0.0149 s" in checks.step_warning(system, 0.02)
 
 
 def test_output_path(tmp_path):
