@@ -41,6 +41,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
+from orchestrator.compile_core import SLAVE_MODULES  # noqa: E402 - imports no model package
+
 T = 3.0  # simulated seconds of one loop
 MODEL_PACKAGES = ("fmu_plant", "fmu_controller")
 
@@ -181,7 +183,9 @@ def main():
         for core, folder in folders.items():
             runs[core].append(run_child(folder, args.repeats))
     for core, results in runs.items():
-        kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()}
+        # the slave modules stay source in both cores (orchestrator.compile_core.SLAVE_MODULES)
+        kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()
+                 if os.path.basename(p).split(".")[0] + ".py" not in SLAVE_MODULES}
         expected = {core == "pure"}
         if kinds != expected:
             raise SystemExit(f"bench_core: the {core} FMUs did not run the {core} core: "
