@@ -220,10 +220,18 @@ def _build_arguments(p):
                    help="bundle the model as Python source only, even with a C compiler")
 
 
-@command("run", "run one scenario with one controller")
+@command("run", "run one scenario with one controller, or one mode of a coil")
 def _run(args):
     from orchestrator import metrics, plots
 
+    if _is_coil(args.scenario):
+        from orchestrator.studies.mill_report import run_command
+
+        return run_command(args)
+    if not args.controller:
+        raise CosimError("run needs --controller (or a coil scenario with --mode)")
+    if args.mode:
+        raise CosimError(f"--mode is for a coil scenario (coil-30, ...), not {args.scenario}")
     check_experiment(args, [args.controller])
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     scenario, result, table = simulate(args, args.controller, fmu_dir)
@@ -240,7 +248,11 @@ def _run(args):
 @_run.configure
 def _(parser):
     _experiment_arguments(parser)
-    parser.add_argument("--controller", required=True, choices=tuple(builder.CONTROLLERS))
+    parser.add_argument("--controller", default=None, choices=tuple(builder.CONTROLLERS),
+                        help="the position controller (not for a coil scenario)")
+    parser.add_argument("--mode", default=None, choices=("position", "gaugemeter", "monitor",
+                                                         "force"),
+                        help="with a coil scenario: the mode of the stand (default monitor)")
     parser.add_argument("--output", type=Path, default=None, help="CSV of every output")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the run")
 

@@ -108,6 +108,26 @@ def compare_command(args) -> int:
     return 0
 
 
+def run_command(args) -> int:
+    """``agc-cosim run --scenario coil-... --mode MODE``: one mode of a coil (CSV, figure,
+    metrics), the same run as its column in ``compare``."""
+    coil = coils.COILS[args.scenario]
+    mode = args.mode or "monitor"
+    if mode not in coils.MODES:
+        raise CosimError(f"--mode {mode!r} is not one of {', '.join(coils.MODES)}")
+    fmu_dir = ensure_stand_fmus(args.fmus)
+    result = mill.run_coil(fmu_dir, coil, mode, coupling=args.coupling)
+    table = {mode: mill.metrics(result, coil)}
+    if args.output:
+        print(f"wrote {result.write_csv(args.output)}", file=sys.stderr)
+    if args.plot:
+        plot_coil({mode: result}, coil, args.plot,
+                  f"{args.scenario}, {mode}: thickness, porosity and force along the coil")
+        print(f"wrote {args.plot}", file=sys.stderr)
+    print(markdown(table), end="")
+    return 0
+
+
 def force_step(fmu_dir, coil: dict, folder: Path):
     """The force loop's response to a +5 % set-point step at 1 s on the quiet coil."""
     quiet = mill.quiet(coil)
