@@ -54,3 +54,19 @@ def test_readme_plant_figures_measured(fmu_dir):
         assert gap < 1e-6
         if events:
             assert coarse["plant.xdot"][-1] == pytest.approx(0.254e-3, rel=0.01)
+
+
+def test_the_docs_host_commands_use_the_plants_value_references():
+    """docs/non-python-hosts.md and docs/fmi3.md drive the plant by value reference in their C
+    host commands: the numbers must be the FMU's (they move when variables are added)."""
+    from fmu_plant.agc_plant_fmu import AgcPlant
+
+    slave = AgcPlant(instance_name="docs")
+    vr = {name: var.value_reference for name, (_, var) in slave._by_name.items()}
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    for doc in ("non-python-hosts.md", "fmi3.md"):
+        text = (docs / doc).read_text()
+        said = re.search(r"v \(value reference (\d+)\) = 1 V, print x \((\d+)\)", text)
+        assert said, f"{doc}: the host command's comment is not found"
+        assert (int(said.group(1)), int(said.group(2))) == (vr["v"], vr["x"]), doc
+        assert f"-s 0:{vr['v']}=1.0" in text, doc
