@@ -84,11 +84,6 @@ class Fmi3Slave(SlaveCore, _Fmi3SlaveBinding):
                                        getter=lambda: self.time))
         self._names_by_vr.append("time")
 
-    @property
-    def time(self) -> float:
-        """The independent variable: where the last step ended (0 before the first)."""
-        return self._time if self._time is not None else 0.0
-
     def _make_variable(self, spec, kind):
         causality, variability = _CAUSALITY[kind]
         return Float64(spec.name, causality=causality, variability=variability,

@@ -76,16 +76,20 @@ class Unzipped:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
 
 
-@pytest.fixture(scope="module")
-def unzipped(fmu_dir, tmp_path_factory):
-    root = tmp_path_factory.mktemp("unzipped")
+def unzipper(find, root: Path):
+    """``get(name)``: the FMU ``find(name)`` unzipped once into ``root`` (an :class:`Unzipped`)."""
     cache = {}
 
     def get(name):
         if name not in cache:
-            cache[name] = Unzipped(require_fmu(fmu_dir, name), root)
+            cache[name] = Unzipped(find(name), root)
         return cache[name]
     return get
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu_dir, tmp_path_factory):
+    return unzipper(lambda name: require_fmu(fmu_dir, name), tmp_path_factory.mktemp("unzipped"))
 
 
 def run_host(host, fmus, sets=(), outs=(), links=(), options=(), stop=1.0, env=None):

@@ -21,7 +21,7 @@ import pytest
 
 from conftest import require_fmu, require_fmu3
 from fmu_plant import physics
-from test_c_host import HERE, X_REF, Unzipped, compile_host, explain, libpython
+from test_c_host import HERE, X_REF, Unzipped, compile_host, explain, libpython, unzipper
 from test_c_host import run_host as run_c_host
 
 SOURCE = HERE / "c_host" / "fmi3_host.c"
@@ -46,14 +46,8 @@ def host(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def unzipped(fmu3_dir, tmp_path_factory):
-    root = tmp_path_factory.mktemp("unzipped3")
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = Unzipped(require_fmu3(fmu3_dir, name), root)
-        return cache[name]
-    return get
+    return unzipper(lambda name: require_fmu3(fmu3_dir, name),
+                    tmp_path_factory.mktemp("unzipped3"))
 
 
 def run_host(host, fmus, env=None, **kwargs):
