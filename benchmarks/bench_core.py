@@ -6,7 +6,7 @@ sources as they are, so it measures whatever the models are when it is run. Ever
 process shares one interpreter and so one copy of each model module; each core is therefore
 timed in a child process of its own (``--child``), which loads its FMUs before anything imports
 the model packages, then times, interleaved, ``--repeats`` times (medians, CPU time of the
-process):
+thread, which no other thread of the process disturbs):
 
 (a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs;
 (b)  the same loop without FMI (``orchestrator.direct``) on the pure-Python modules of the
@@ -14,7 +14,9 @@ process):
 (b') the same loop without FMI on the modules the FMUs run (the model's own cost);
 (e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
      floor of any pythonfmu loop;
-(c)  the same FMUs in libcosim (wall time: its worker threads).
+(c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
+     its first execution libcosim leaves a thread that keeps one core busy for the life of the
+     process, which would slow down and inflate everything timed after it in that process.
 
 The children of the two cores alternate for ``--rounds`` rounds. The sweep's samples per second
 on one Dask worker (``agc-cosim sweep``'s loop) are measured for both cores after that.
@@ -69,9 +71,10 @@ def source_tree_modules():
 
 
 def child(fmu_dir: Path, repeats: int) -> dict:
-    """Time (a), (b), (b'), (e), (c) interleaved on the FMUs in ``fmu_dir``; medians."""
+    """Time (a), (b), (b'), (e) interleaved on the FMUs in ``fmu_dir`` (CPU time of this
+    thread); medians."""
     import bench_layers
-    from loops import CosimLoop, FmpyLoop, direct_run
+    from loops import FmpyLoop, direct_run
     from orchestrator.system import System
 
     # before any FMU is loaded: after, "import pythonfmu" finds an FMU's copy, without binaries
@@ -91,7 +94,6 @@ def child(fmu_dir: Path, repeats: int) -> dict:
         empty.add_component(name, empty_path["BenchEmptyRaw"])
     empty.connect("e1.y", "e2.u")
     empty.connect("e2.y", "e1.u")
-    cosim = CosimLoop(fmu_dir)
 
     cases = {"a": lambda: (loop.run(), loop.reset()),
              "b": lambda: direct_run(pure_direct, pure_law),
@@ -99,21 +101,31 @@ def child(fmu_dir: Path, repeats: int) -> dict:
              "e": lambda: empty.run(T, 1e-3, progress=False)}
     for run in cases.values():  # warm-up: imports, first calls
         run()
-    cosim.load()
-    cosim.run()
-    times = {k: [] for k in (*cases, "c")}
+    times = {k: [] for k in cases}
     for _ in range(repeats):
         for name, run in cases.items():
-            start = time.process_time()
+            start = time.thread_time()
             run()
-            times[name].append(time.process_time() - start)
-        cosim.load()
-        start = time.perf_counter()
-        cosim.run()
-        times["c"].append(time.perf_counter() - start)
+            times[name].append(time.thread_time() - start)
     same = bool((loop.result["plant.x"] == direct_run(core_direct, core_law)["x"]).all())
     return {"median": {k: statistics.median(v) for k, v in times.items()},
             "loaded": loaded, "a_equals_b_core": same}
+
+
+def cosim_child(fmu_dir: Path, repeats: int) -> dict:
+    """Time (c), libcosim on the FMUs in ``fmu_dir`` (wall time); the median."""
+    from loops import CosimLoop
+
+    cosim = CosimLoop(fmu_dir)
+    cosim.load()
+    cosim.run()  # warm-up
+    times = []
+    for _ in range(repeats):
+        cosim.load()
+        start = time.perf_counter()
+        cosim.run()
+        times.append(time.perf_counter() - start)
+    return {"median": {"c": statistics.median(times)}}
 
 
 # ---- in the parent ----------------------------------------------------------------------------
@@ -135,8 +147,8 @@ def build(out: Path) -> dict:
     return folders
 
 
-def run_child(folder: Path, repeats: int) -> dict:
-    proc = subprocess.run([sys.executable, __file__, "--child", str(folder), "--repeats",
+def run_child(folder: Path, repeats: int, part: str = "--child") -> dict:
+    proc = subprocess.run([sys.executable, __file__, part, str(folder), "--repeats",
                            str(repeats)], capture_output=True, text=True, timeout=1200)
     if proc.returncode:
         raise SystemExit(f"bench_core child failed:\n{proc.stderr[-3000:]}")
@@ -172,16 +184,22 @@ def main():
     parser.add_argument("--samples", type=int, default=16, help="sweep samples per repeat")
     parser.add_argument("--no-sweep", action="store_true")
     parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--cosim-child", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child(args.child, args.repeats)))
+        return
+    if args.cosim_child:
+        print(json.dumps(cosim_child(args.cosim_child, args.repeats)))
         return
     load = os.getloadavg()[0]
     folders = build(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
     runs = {core: [] for core in folders}
     for _ in range(args.rounds):
         for core, folder in folders.items():
-            runs[core].append(run_child(folder, args.repeats))
+            result = run_child(folder, args.repeats)
+            result["median"].update(run_child(folder, args.repeats, "--cosim-child")["median"])
+            runs[core].append(result)
     for core, results in runs.items():
         # the slave modules stay source in both cores (orchestrator.compile_core.SLAVE_MODULES)
         kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()

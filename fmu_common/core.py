@@ -102,6 +102,10 @@ class SlaveCore:
         self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
         self._read_dynamic = operator.attrgetter(*self._dynamic) if len(self._dynamic) > 1 \
             else (lambda obj: tuple(getattr(obj, n) for n in self._dynamic))
+        #: the dynamic variables as the last doStep left them (its finiteness check read them),
+        #: which is the next step's rollback snapshot as long as nothing else wrote them: every
+        #: other call that can (initialisation, SetFMUstate) drops it
+        self._saved = None
         self._apply_packed_start_values()
 
     #: start values an SSP export packs into its copy of the FMU (orchestrator/ssp.py)
@@ -194,6 +198,7 @@ class SlaveCore:
                 self.log_error(self._failure)
                 return
             self._time = float(start_time)
+            self._saved = None
         except Exception:  # never let an exception reach the binary
             self.log_error(f"{self.CALLS['SetupExperiment']} failed:\n" + traceback.format_exc())
 
@@ -201,6 +206,7 @@ class SlaveCore:
         try:
             if self._guard("EnterInitializationMode", ("instantiated",)):
                 self._mode = "initialization"
+                self._saved = None
         except Exception:
             self.log_error(f"{self.CALLS['EnterInitializationMode']} failed:\n"
                            + traceback.format_exc())
@@ -210,6 +216,7 @@ class SlaveCore:
             if not self._guard("ExitInitializationMode", ("initialization",)):
                 return
             self._mode = "step"
+            self._saved = None
             errors = self.validate()
             if errors:
                 self._failure = "impossible parameter: " + "; ".join(errors)
@@ -256,7 +263,10 @@ class SlaveCore:
                            f"ended at t = {self._time!r}; step refused (use "
                            f"{self.CALLS['SetFMUstate or Reset']} to go back)")
             return False
-        saved = self._read_dynamic(self)
+        saved = self._saved
+        if saved is None:
+            saved = self._read_dynamic(self)
+        self._saved = None  # until this step has ended, one way or the other
         try:
             refusal = self.step(current_time, step_size)
         except Exception:
@@ -264,6 +274,7 @@ class SlaveCore:
             raise
         if refusal:  # the model could not take this step (its reason): keep the state
             self._restore_dynamic(saved)
+            self._saved = saved
             self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
             return False
         after = self._read_dynamic(self)
@@ -271,10 +282,12 @@ class SlaveCore:
             bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
             if bad:
                 self._restore_dynamic(saved)
+                self._saved = saved
                 name, value = bad[0]
                 self.log_error(f"doStep at t = {current_time!r} produced {name} = {value!r}; "
                                "step rolled back and refused")
                 return False
+        self._saved = after
         self._time = current_time + step_size
         return True
 
@@ -303,6 +316,7 @@ class SlaveCore:
         idempotent), so running it at each such read gives every host the same start; with
         impossible parameters the outputs stay as they are (the error comes at exit).
         """
+        self._saved = None
         try:
             if not self.validate():
                 self.initialize()
@@ -371,6 +385,7 @@ class SlaveCore:
             if not state:
                 self.log_error(f"{self.CALLS['SetFMUstate']}: empty state refused")
                 return
+            self._saved = None
             for name, value in state.items():
                 setattr(self, name, value)
             self.after_restore()

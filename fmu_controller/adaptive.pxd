@@ -7,6 +7,7 @@
 # compile and is bundled as Python with a warning from `agc-cosim build`
 # (orchestrator/compile_core.py): update this file then.
 import cython
+from libc.math cimport exp as c_exp, expm1 as c_expm1, tanh as c_tanh
 
 cpdef update(s, p, double x_ref, double x, double xdot, double p_L, double dt)
 

@@ -109,11 +109,15 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.floats import bind_c_math
 from fmu_common.variables import Var, check_parameters
 from fmu_controller import adaptive_full_state as full_state, common, prefilter
 from fmu_controller.adaptive_full_state import (  # noqa: F401 - the law's public helpers
     clip, dead_zone_inverse, friction_estimate, learn_dead_zone, stribeck_g)
 from fmu_controller.common import coefficients
+
+# c_exp, c_expm1, c_tanh: C's in the compiled core (adaptive.pxd), math's here (same bits)
+bind_c_math(globals())
 
 GAINS = (
     Var("state_feedback", "1", 0.0, "1: the paper's law on the measured full state (needs ideal "
@@ -312,7 +316,7 @@ def feedforward(p, r, x_ref, z, dt):
     r_b = prefilter.step(r_a, x_ref, omega, dt)
     w = (r_b[0] - r_a[0]) / dt                  # mean reference velocity over the interval
     decay = abs(w) / stribeck_g(w, p) * dt
-    z_b = z * math.exp(-decay) + (w * dt * -math.expm1(-decay) / decay if decay > 1e-12
+    z_b = z * c_exp(-decay) + (w * dt * -c_expm1(-decay) / decay if decay > 1e-12
                                   else w * dt)
     F_a = friction_along_reference(z, r_a[1], p)
     p_a = (m_c * r_a[2] + F_a) / A_c
@@ -374,7 +378,7 @@ def _update_reference_model(s, p, x_ref, x, p_L, dt):
     u_ff, z_next, F_f = feedforward(p, r, x_ref, s.z_hat, dt)
     eps = r[0] - x
     u_d = u_ff + p["Kp"] * eps + s.v_i
-    phi_r = 0.5 * (1.0 + math.tanh(u_ff / p["e0"]))
+    phi_r = 0.5 * (1.0 + c_tanh(u_ff / p["e0"]))
     v = (phi_r * (u_d + s.theta2_hat) / s.theta1_hat
          + (1.0 - phi_r) * (u_d + s.theta4_hat) / s.theta3_hat)
     v_max = p["v_max"]
@@ -384,7 +388,7 @@ def _update_reference_model(s, p, x_ref, x, p_L, dt):
         s.v_i += p["Ki"] * eps * dt
     if p["omega_L"] > 0.0:
         F_meas = p["A_c"] * p_L - F_f - p["m_c"] * r[2]
-        s.F_load_hat += -math.expm1(-p["omega_L"] * dt) * (F_meas - s.F_load_hat)
+        s.F_load_hat += -c_expm1(-p["omega_L"] * dt) * (F_meas - s.F_load_hat)
     s.u_ff, s.z_hat, s.e = u_ff, z_next, -eps
     s.x_last, s.p_L_last, s.dt_last = x, p_L, dt
     prefilter.advance(s, x_ref, p["ref_omega"], dt)

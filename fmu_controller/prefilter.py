@@ -52,8 +52,13 @@ def step(r, x_ref: float, omega: float, dt: float):
     """Advance the filter state ``r`` by ``dt`` with ``x_ref`` held; the new state."""
     ad, bd = discretize(float(omega), float(dt))
     r0, r1, r2, r3 = r
-    return tuple(row[0] * r0 + row[1] * r1 + row[2] * r2 + row[3] * r3 + b * x_ref
-                 for row, b in zip(ad, bd))
+    # unrolled (the compiled core keeps it on C doubles); each row sums left to right
+    (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = ad
+    b0, b1, b2, b3 = bd
+    return (a00 * r0 + a01 * r1 + a02 * r2 + a03 * r3 + b0 * x_ref,
+            a10 * r0 + a11 * r1 + a12 * r2 + a13 * r3 + b1 * x_ref,
+            a20 * r0 + a21 * r1 + a22 * r2 + a23 * r3 + b2 * x_ref,
+            a30 * r0 + a31 * r1 + a32 * r2 + a33 * r3 + b3 * x_ref)
 
 
 def step_response(t: float, omega: float) -> float:
@@ -63,14 +68,13 @@ def step_response(t: float, omega: float) -> float:
 
 
 def load(s):
-    """The filter state held on the attribute container ``s`` (``x_d``, ``x_d_dot``, ...)."""
-    return tuple(getattr(s, name) for name in STATE_NAMES)
+    """The filter state held on the attribute container ``s`` (:data:`STATE_NAMES`)."""
+    return s.x_d, s.x_d_dot, s.x_d_ddot, s.x_d_dddot
 
 
 def store(s, r) -> None:
     """Write the filter state ``r`` onto ``s`` under :data:`STATE_NAMES`."""
-    for name, value in zip(STATE_NAMES, r):
-        setattr(s, name, value)
+    s.x_d, s.x_d_dot, s.x_d_ddot, s.x_d_dddot = r
 
 
 def advance(s, x_ref: float, omega: float, dt: float) -> None:

@@ -63,6 +63,6 @@ class AgcPlant(Fmi2Slave):
         return None
 
     def _publish(self, state):
-        outputs = physics.outputs(0.0, state, (self.v, self.F_load), self.params)
-        for name, value in outputs.items():
-            setattr(self, name, value)
+        # the order of physics.OUTPUT_NAMES
+        (self.x, self.xdot, self.p_L, self.z, self.F_f, self.u,
+         self.q_L) = physics.output_values(state, (self.v, self.F_load), self.params)

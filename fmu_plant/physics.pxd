@@ -11,6 +11,7 @@
 # same quotients t_left / n_left and the same n_left == 1 tests). tries is bounded by
 # MAX_SUBSTEPS + 1.
 import cython
+from libc.math cimport exp as c_exp, sqrt as c_sqrt
 
 @cython.locals(x_c=cython.double, xdot=cython.double, p_L=cython.double, z=cython.double,
                v=cython.double, F_load=cython.double, k_load=cython.double,
@@ -37,7 +38,10 @@ cpdef tuple stiffness_bounds(u, params)
 @cython.locals(omega=cython.double, damping=cython.double, h=cython.double)
 cpdef double largest_substep(u, params)
 
-# the output map's helpers, called once per step by the FMU
+# the output map, called once per step by the FMU, and its helpers
+@cython.locals(x_c=cython.double, xdot=cython.double, p_L=cython.double, z=cython.double,
+               v=cython.double, dz_u=cython.double)
+cpdef tuple output_values(x, u, params)
 cpdef double dead_zone(double v, double m_r, double m_l, double b_r, double b_l)
 cpdef double stribeck_force(double w, double F_c, double F_s, double v_s, double exponent)
 @cython.locals(g_sigma0=cython.double)

@@ -58,8 +58,11 @@ from __future__ import annotations
 
 import math
 
-from fmu_common.floats import EXP_ZERO_ABOVE, exp_neg_power
+from fmu_common.floats import EXP_ZERO_ABOVE, bind_c_math, exp_neg_power
 from fmu_common.variables import Var, check_parameters, defaults
+
+# c_exp, c_sqrt: C's exp and sqrt in the compiled core (physics.pxd), math's here (same bits)
+bind_c_math(globals())
 
 #: Plant parameters: name, unit, default, description, physical domain (INTERFACE.md).
 PARAMETERS = (
@@ -191,14 +194,23 @@ def derivatives(t, x, u, params):
     return xdot, xddot, p_dot, zdot
 
 
+#: the names of :func:`output_values`, in its order
+OUTPUT_NAMES = ("x", "xdot", "p_L", "z", "F_f", "u", "q_L")
+
+
 def outputs(t, x, u, params):
     """Output map: ``dict`` of x, xdot, p_L, z, F_f, u (dead-zone output), q_L."""
+    return dict(zip(OUTPUT_NAMES, output_values(x, u, params)))
+
+
+def output_values(x, u, params):
+    """The output map as a tuple in the order of :data:`OUTPUT_NAMES` (what the FMU publishes
+    at every step, without building a dict)."""
     x_c, xdot, p_L, z = x
     v = u[0]
     dz_u = dead_zone(v, params["m_r"], params["m_l"], params["b_r"], params["b_l"])
-    return {"x": x_c, "xdot": xdot, "p_L": p_L, "z": z,
-            "F_f": friction_force(xdot, z, params), "u": dz_u,
-            "q_L": params["D_p"] * params["K_m"] * dz_u}
+    return (x_c, xdot, p_L, z, friction_force(xdot, z, params), dz_u,
+            params["D_p"] * params["K_m"] * dz_u)
 
 
 #: Work bound of one :func:`advance` call: RK4 substeps tried, rejected ones included. At about
@@ -325,7 +337,7 @@ def advance(x, u, dt, params):
             "parameters behind these rates")
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
     b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
-    exp, sqrt, ceil = math.exp, math.sqrt, math.ceil
+    ceil = math.ceil
     n_left = ceil(dt / h_cap * (1.0 - 1e-12))
     h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 
@@ -334,7 +346,7 @@ def advance(x, u, dt, params):
         w = xdot
         a = abs(w)
         r = a * inv_vs
-        zd1 = w - a * sigma0 * z / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+        zd1 = w - a * sigma0 * z / (F_c + dF * c_exp(-(r if r < r_cap else r_cap) ** expo))
         vd1 = (A_c * p_L - sigma0 * z - sigma1 * zd1 - sigma2 * w - F_load - k_load * x_c) / m_c
         pd1 = k_p * (q_L - A_c * w - C_t * p_L)
         # the substep: equal pieces of the rest of the step, none longer than the rates allow;
@@ -343,7 +355,7 @@ def advance(x, u, dt, params):
         if replan or h * (a + acc * h) > b_step:
             h = h_cap
             if h * (a + acc * h) > b_step:
-                h = 2.0 * b_step / (a + sqrt(a * a + 4.0 * acc * b_step))
+                h = 2.0 * b_step / (a + c_sqrt(a * a + 4.0 * acc * b_step))
             n_left = ceil(t_left / h * (1.0 - 1e-12))
             h = h_plan = t_left / n_left
             replan = h_plan < h_cap * (1.0 - 1e-9)
@@ -367,7 +379,7 @@ def advance(x, u, dt, params):
             pp = p_L + h2 * pd1
             a2 = abs(w)
             r = a2 * inv_vs
-            zd2 = w - a2 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            zd2 = w - a2 * sigma0 * zz / (F_c + dF * c_exp(-(r if r < r_cap else r_cap) ** expo))
             vd2 = (A_c * pp - sigma0 * zz - sigma1 * zd2 - sigma2 * w - F_load
                    - k_load * (x_c + h2 * xdot)) / m_c
             pd2 = k_p * (q_L - A_c * w - C_t * pp)
@@ -378,7 +390,7 @@ def advance(x, u, dt, params):
             pp = p_L + h2 * pd2
             a3 = abs(w)
             r = a3 * inv_vs
-            zd3 = w - a3 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            zd3 = w - a3 * sigma0 * zz / (F_c + dF * c_exp(-(r if r < r_cap else r_cap) ** expo))
             vd3 = (A_c * pp - sigma0 * zz - sigma1 * zd3 - sigma2 * w - F_load
                    - k_load * (x_c + h2 * x2)) / m_c
             pd3 = k_p * (q_L - A_c * w - C_t * pp)
@@ -389,7 +401,7 @@ def advance(x, u, dt, params):
             pp = p_L + h * pd3
             a4 = abs(w)
             r = a4 * inv_vs
-            zd4 = w - a4 * sigma0 * zz / (F_c + dF * exp(-(r if r < r_cap else r_cap) ** expo))
+            zd4 = w - a4 * sigma0 * zz / (F_c + dF * c_exp(-(r if r < r_cap else r_cap) ** expo))
             vd4 = (A_c * pp - sigma0 * zz - sigma1 * zd4 - sigma2 * w - F_load
                    - k_load * (x_c + h * x3)) / m_c
             pd4 = k_p * (q_L - A_c * w - C_t * pp)

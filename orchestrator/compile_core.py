@@ -36,9 +36,14 @@ from pathlib import Path
 #: The packages whose modules are the model core (plant physics, sensors, stand, controller
 #: laws, prefilter); all their modules are compiled but ``__init__``, the FMU scripts and the
 #: slave classes (:data:`SLAVE_MODULES`).
-#: ``fmu_common`` (the FMI layer) is not: its pythonfmu workaround reads the caller's frame in
-#: ``__init_subclass__``, and a compiled function has no frame.
-COMPILED_PACKAGES = ("fmu_plant", "fmu_controller")
+#: Of ``fmu_common`` (the FMI layer) only the modules of :data:`COMPILED_ONLY` are: the
+#: version-neutral slave core, whose ``doStep``, ``fmi2GetReal`` and ``fmi2SetReal`` run at
+#: every step, and the float helpers the physics calls. Not the adapters: the FMI 2 one's
+#: pythonfmu workaround reads the caller's frame in ``__init_subclass__``, and a compiled
+#: function has no frame.
+COMPILED_PACKAGES = ("fmu_plant", "fmu_controller", "fmu_common")
+#: packages of which only these modules are compiled
+COMPILED_ONLY = {"fmu_common": ("core.py", "floats.py")}
 #: Modules of those packages that hold slave classes stay source: the FMI 3.0 build derives each
 #: FMU's version-neutral model from its FMI 2.0 class (fmu_common.core.model_of) by rebinding
 #: the zero-argument ``super()`` of its methods, and a compiled method has no such cell
@@ -87,11 +92,14 @@ def compiler_problem() -> str:
 
 
 def modules(package_dir: Path, scripts=()) -> list[Path]:
-    """The modules of ``package_dir`` to compile: every ``.py`` but ``__init__``, ``scripts``
+    """The modules of ``package_dir`` to compile: every ``.py`` (of :data:`COMPILED_ONLY`, if it
+    names the package) but ``__init__``, ``scripts``
     (an FMU script must stay source: the pythonfmu binary reads and re-executes its text) and
     :data:`SLAVE_MODULES`."""
     skip = {Path(s).name for s in scripts} | {"__init__.py"} | set(SLAVE_MODULES)
-    return [f for f in sorted(package_dir.glob("*.py")) if f.name not in skip]
+    only = COMPILED_ONLY.get(Path(package_dir).name)
+    return [f for f in sorted(package_dir.glob("*.py")) if f.name not in skip
+            and (only is None or f.name in only)]
 
 
 class Core:

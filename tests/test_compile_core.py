@@ -160,7 +160,9 @@ def test_an_extension_that_does_not_load_falls_back_to_its_py(fmu_dir, tmp_path)
     assert proc.returncode == 0, proc.stderr
     path, text, moved = proc.stdout.splitlines()
     assert path == str(resources / "fmu_plant" / "physics.py") and moved == "True"
-    assert text.startswith("model core: pure Python (its extension did not load: ")
+    # fmu_common.floats, which physics imports, still runs compiled
+    fell_back = text.split("pure Python (its extension did not load: ", 1)
+    assert len(fell_back) == 2 and fell_back[1].endswith("): fmu_plant.physics"), text
 
 
 # ---- same results ---------------------------------------------------------------------------
