@@ -47,6 +47,8 @@ from orchestrator.compile_core import SLAVE_MODULES  # noqa: E402 - imports no m
 
 T = 3.0  # simulated seconds of one loop
 MODEL_PACKAGES = ("fmu_plant", "fmu_controller")
+#: imported from the source tree for (b): the models and the FMI layer's float helpers
+SOURCE_PACKAGES = MODEL_PACKAGES + ("fmu_common",)
 
 
 # ---- in the child: one core ---------------------------------------------------------------------
@@ -54,7 +56,7 @@ MODEL_PACKAGES = ("fmu_plant", "fmu_controller")
 def source_tree_modules():
     """Import model modules from the source tree (``.py``) apart from the FMUs' copies: the
     FMUs keep the module objects they bound at import; ``sys.modules`` is restored after."""
-    names = [n for n in sys.modules if n.split(".")[0] in MODEL_PACKAGES
+    names = [n for n in sys.modules if n.split(".")[0] in SOURCE_PACKAGES
              or n == "orchestrator.direct"]
     saved_modules = {n: sys.modules.pop(n) for n in names}
     saved_path = list(sys.path)
@@ -63,7 +65,7 @@ def source_tree_modules():
     try:
         yield
     finally:
-        for name in [n for n in sys.modules if n.split(".")[0] in MODEL_PACKAGES
+        for name in [n for n in sys.modules if n.split(".")[0] in SOURCE_PACKAGES
                      or n == "orchestrator.direct"]:
             del sys.modules[name]
         sys.modules.update(saved_modules)
@@ -79,15 +81,23 @@ def child(fmu_dir: Path, repeats: int) -> dict:
 
     # before any FMU is loaded: after, "import pythonfmu" finds an FMU's copy, without binaries
     empty_path = bench_layers.build_empty(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
-    loop = FmpyLoop(fmu_dir)                # loads the FMUs: their modules come first
-    loaded = {n: m.__file__ for n, m in sys.modules.items()  # the modules, not the packages
+    from orchestrator import isolation
+
+    loop = FmpyLoop(fmu_dir)    # loads the FMUs, each on its own modules (orchestrator.isolation)
+    folders = {name: fmu._unzipdir for name, fmu in loop.fmus.items()}
+    own = {**isolation.modules_of(folders["plant"]), **isolation.modules_of(folders["controller"])}
+    loaded = {n: m.__file__ for n, m in own.items()  # the modules, not the packages
               if n.split(".")[0] in MODEL_PACKAGES and "." in n and getattr(m, "__file__", None)}
-    from orchestrator import direct as core_direct     # bound to the FMUs' modules
-    core_law = sys.modules["fmu_controller.adaptive"]
+    sys.modules.pop("orchestrator.direct", None)
+    with isolation.own_modules(folders["plant"]):   # bound to the plant FMU's modules
+        core_direct = importlib.import_module("orchestrator.direct")
+    core_law = isolation.modules_of(folders["controller"])["fmu_controller.adaptive"]
     with source_tree_modules():
         pure_direct = importlib.import_module("orchestrator.direct")
         pure_law = importlib.import_module("fmu_controller.adaptive")
+        pure_floats = sys.modules["fmu_common.floats"].__file__
     assert pure_direct.physics.__file__.endswith(".py") and pure_law.__file__.endswith(".py")
+    assert pure_floats.endswith(".py"), pure_floats
 
     empty = System()
     for name in ("e1", "e2"):

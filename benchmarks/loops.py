@@ -163,5 +163,11 @@ def sweep_rate(workers: int, job, blobs, draws, repeats: int) -> dict:
 
 
 def _physics_file():
+    """The file the FMUs of this worker run ``fmu_plant.physics`` from (each FMU imports its
+    own, kept by ``orchestrator.isolation``; else this process's, which all FMUs share)."""
+    from orchestrator import isolation
+
+    files = sorted({getattr(m.get("fmu_plant.physics"), "__file__", None) or ""
+                    for m in isolation._OWN.values()} - {""})
     module = sys.modules.get("fmu_plant.physics")
-    return getattr(module, "__file__", None)
+    return files[0] if files else getattr(module, "__file__", None)

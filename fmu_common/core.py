@@ -1,3 +1,6 @@
+# cython: annotation_typing=False
+# (compiled core: the annotations document; Cython would otherwise check them, e.g. reject
+# the ABCMeta of a slave class passed as `cls: type`)
 """The version-neutral slave core of every agc-cosim FMU: what FMI 2 and FMI 3 share.
 
 A model lists its variables as :class:`~fmu_common.variables.Var` rows (``PARAMETERS``,
@@ -37,8 +40,21 @@ from typing import NamedTuple, Optional
 from fmu_common.model_core import describe as describe_core
 from fmu_common.variables import domain_error
 
+_INF = math.inf
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
+
+
+#: resources folder -> what describe_core said at the FMU's first instance in this process: a
+#: master may take the FMU's modules out of sys.modules between instantiations
+#: (orchestrator/isolation.py), and fmi2Reset creates the slave again outside of that
+_CORE_INFO: dict = {}
+
+
+def _core_info(resources) -> str:
+    if resources not in _CORE_INFO:
+        _CORE_INFO[resources] = describe_core(resources)
+    return _CORE_INFO[resources]
 
 
 class Experiment(NamedTuple):
@@ -74,7 +90,7 @@ class SlaveCore:
         #: in __init__ only at the next call (pythonfmu 0.7.0 crashes freeing one still queued)
         self._startup_warning = ""
         #: which model core this FMU runs (compiled or Python), logged at the first call too
-        self._startup_info = describe_core(getattr(self, "resources", None))
+        self._startup_info = _core_info(getattr(self, "resources", None))
         self._mode = "instantiated"
         self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
         self._failure = ""          # once set, every doStep is refused with this message
@@ -83,7 +99,8 @@ class SlaveCore:
         self._kind_by_name = {}
         for kind, specs in zip(KINDS, (self.PARAMETERS, self.INPUTS, self.OUTPUTS, self.LOCALS)):
             for spec in specs:
-                if spec.name in self.__dict__:
+                if spec.name in self.__dict__ or hasattr(type(self), spec.name):
+                    # (a class attribute too: the hot paths read variables from __dict__)
                     raise ValueError(f"variable name {spec.name!r} clashes with an attribute")
                 setattr(self, spec.name, float(spec.start))
                 var = self._make_variable(spec, kind)
@@ -98,10 +115,11 @@ class SlaveCore:
                 (s.name, min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max))
             for s in self.INPUTS}
         # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
-        # read in one C-level call for the rollback snapshot and the finiteness check.
+        # read from the instance dict in one C-level call for the rollback snapshot and the
+        # finiteness check (every variable is a plain instance attribute: checked above).
         self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
-        self._read_dynamic = operator.attrgetter(*self._dynamic) if len(self._dynamic) > 1 \
-            else (lambda obj: tuple(getattr(obj, n) for n in self._dynamic))
+        self._dynamic_of = operator.itemgetter(*self._dynamic) if len(self._dynamic) > 1 \
+            else (lambda values: tuple(values[n] for n in self._dynamic))
         #: the dynamic variables as the last doStep left them (its finiteness check read them),
         #: which is the next step's rollback snapshot as long as nothing else wrote them: every
         #: other call that can (initialisation, SetFMUstate) drops it
@@ -235,73 +253,75 @@ class SlaveCore:
             self.log_error(f"{self.CALLS['Terminate']} failed:\n" + traceback.format_exc())
 
     def do_step(self, current_time, step_size):
+        # the hot path of every FMU: one method (no inner call), comparisons instead of calls
         try:
-            return self._do_step(current_time, step_size)
+            if self._mode != "step" or self._startup_info or self._startup_warning:
+                if not self._guard("DoStep", ("step",)):
+                    return False
+            if self._failure:
+                self.log_error(f"doStep refused: {self._failure}")
+                return False
+            if self._pending:
+                message, self._pending = self._pending, ""
+                self.log_error(f"doStep at t = {current_time!r} refused: {message}")
+                return False
+            # a positive finite number (NaN fails every comparison)
+            if not (isinstance(step_size, (int, float)) and 0.0 < step_size < _INF):
+                self.log_error(f"communicationStepSize = {step_size!r} must be a positive "
+                               "finite number; step refused")
+                return False
+            # Hosts round times (libcosim to nanoseconds): compare with a tolerance.
+            tolerance = 1e-9 + 1e-6 * step_size
+            if not -_INF < current_time < _INF or (
+                    self._time is not None and abs(current_time - self._time) > tolerance):
+                self.log_error(f"currentCommunicationPoint = {current_time!r} but the last step "
+                               f"ended at t = {self._time!r}; step refused (use "
+                               f"{self.CALLS['SetFMUstate or Reset']} to go back)")
+                return False
+            saved = self._saved
+            if saved is None:
+                saved = self._dynamic_of(self.__dict__)
+            self._saved = None  # until this step has ended, one way or the other
+            try:
+                refusal = self.step(current_time, step_size)
+            except Exception:
+                self._restore_dynamic(saved)
+                raise
+            if refusal:  # the model could not take this step (its reason): keep the state
+                self._restore_dynamic(saved)
+                self._saved = saved
+                self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
+                return False
+            after = self._dynamic_of(self.__dict__)
+            if not -_INF < sum(after) < _INF:  # a NaN or inf anywhere: the sum is not finite
+                bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
+                if bad:
+                    self._restore_dynamic(saved)
+                    self._saved = saved
+                    name, value = bad[0]
+                    self.log_error(f"doStep at t = {current_time!r} produced {name} = "
+                                   f"{value!r}; step rolled back and refused")
+                    return False
+            self._saved = after
+            self._time = current_time + step_size
+            return True
         except Exception:
             self.log_error(f"doStep at t = {current_time!r} failed:\n" + traceback.format_exc())
             return False
 
-    def _do_step(self, current_time, step_size):
-        if not self._guard("DoStep", ("step",)):
-            return False
-        if self._failure:
-            self.log_error(f"doStep refused: {self._failure}")
-            return False
-        if self._pending:
-            message, self._pending = self._pending, ""
-            self.log_error(f"doStep at t = {current_time!r} refused: {message}")
-            return False
-        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0):
-            self.log_error(f"communicationStepSize = {step_size!r} must be a positive finite "
-                           "number; step refused")
-            return False
-        # Hosts round times (libcosim to nanoseconds): compare with a tolerance.
-        tolerance = 1e-9 + 1e-6 * step_size
-        if not math.isfinite(current_time) or (
-                self._time is not None and abs(current_time - self._time) > tolerance):
-            self.log_error(f"currentCommunicationPoint = {current_time!r} but the last step "
-                           f"ended at t = {self._time!r}; step refused (use "
-                           f"{self.CALLS['SetFMUstate or Reset']} to go back)")
-            return False
-        saved = self._saved
-        if saved is None:
-            saved = self._read_dynamic(self)
-        self._saved = None  # until this step has ended, one way or the other
-        try:
-            refusal = self.step(current_time, step_size)
-        except Exception:
-            self._restore_dynamic(saved)
-            raise
-        if refusal:  # the model could not take this step (its reason): keep the state
-            self._restore_dynamic(saved)
-            self._saved = saved
-            self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
-            return False
-        after = self._read_dynamic(self)
-        if not math.isfinite(sum(after)):  # a NaN or inf anywhere makes the sum non-finite
-            bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
-            if bad:
-                self._restore_dynamic(saved)
-                self._saved = saved
-                name, value = bad[0]
-                self.log_error(f"doStep at t = {current_time!r} produced {name} = {value!r}; "
-                               "step rolled back and refused")
-                return False
-        self._saved = after
-        self._time = current_time + step_size
-        return True
-
     def _restore_dynamic(self, saved):
-        for name, value in zip(self._dynamic, saved):
-            setattr(self, name, value)
+        self.__dict__.update(zip(self._dynamic, saved))
 
     # ---- variable access ------------------------------------------------------------------
     def get_real(self, vrs):
         try:
             if self._mode == "initialization":
                 self._initial_outputs()
-            names = self._names_by_vr
-            return [getattr(self, names[vr]) for vr in vrs]
+            names, values = self._names_by_vr, self.__dict__
+            try:
+                return [values[names[vr]] for vr in vrs]
+            except KeyError:  # a variable that is not an instance attribute (FMI 3's time)
+                return [getattr(self, names[vr]) for vr in vrs]
         except Exception:
             self.log_error(f"{self.CALLS['GetReal']} of {list(vrs)!r} failed:\n"
                            + traceback.format_exc())
@@ -330,7 +350,7 @@ class SlaveCore:
             for vr, value in zip(vrs, values):
                 entry = fast.get(vr)
                 if entry is not None and -entry[1] <= value <= entry[1]:
-                    setattr(self, entry[0], value)
+                    self.__dict__[entry[0]] = value
                 else:
                     self._set_one(self._names_by_vr[vr], value)
         except Exception:

@@ -383,7 +383,7 @@ def _update_reference_model(s, p, x_ref, x, p_L, dt):
          + (1.0 - phi_r) * (u_d + s.theta4_hat) / s.theta3_hat)
     v_max = p["v_max"]
     s.v_last = s.v
-    s.v = clip(v, -v_max, v_max)
+    s.v = -v_max if v < -v_max else v_max if v > v_max else v  # clip(), inline: per sample
     if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
         s.v_i += p["Ki"] * eps * dt
     if p["omega_L"] > 0.0:

@@ -241,7 +241,7 @@ def stiffness_bounds(u, params):
     """
     k_load = load_inputs(u)[2]
     k_p = 4.0 * params["beta_e"] / params["V_t"]
-    omega = math.sqrt((k_p * params["A_c"] ** 2 + params["sigma0"] + abs(k_load)) / params["m_c"])
+    omega = c_sqrt((k_p * params["A_c"] ** 2 + params["sigma0"] + abs(k_load)) / params["m_c"])
     damping = (params["sigma1"] + params["sigma2"]) / params["m_c"] + k_p * params["C_t"]
     return omega, damping
 
@@ -338,6 +338,7 @@ def advance(x, u, dt, params):
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
     b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
     ceil = math.ceil
+    max_substeps, bristle_limit = MAX_SUBSTEPS, BRISTLE_LIMIT  # locals: C doubles when compiled
     n_left = ceil(dt / h_cap * (1.0 - 1e-12))
     h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 
@@ -361,10 +362,10 @@ def advance(x, u, dt, params):
             replan = h_plan < h_cap * (1.0 - 1e-9)
         elif n_left == 1:
             h = t_left              # land on dt exactly
-        a_limit = BRISTLE_LIMIT / (s_b * h)     # largest stage |xdot| an accepted substep may have
+        a_limit = bristle_limit / (s_b * h)     # largest stage |xdot| an accepted substep may have
         while True:
             tries += 1
-            if tries > MAX_SUBSTEPS:
+            if tries > max_substeps:
                 raise StepRefused(
                     f"the step needs more than {MAX_SUBSTEPS} substeps: {dt - t_left:.3g} s into "
                     f"it the piston moves at {xdot:.4g} m/s, where the bristle relaxation rate "

@@ -29,6 +29,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 
+from orchestrator.isolation import own_modules
+
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: FMI status -> logging level of the FMU's messages
 LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
@@ -175,11 +177,13 @@ class Fmu:
                     if fmu is not None:
                         fmu._log(status, message.decode("utf-8", "replace") if message else "")
                 self._slave = FMU3Slave(**kwargs)
-                self._slave.instantiate(loggingOn=True, logMessage=on_message)
+                with own_modules(self._unzipdir):  # the FMU's own Python, not this process's
+                    self._slave.instantiate(loggingOn=True, logMessage=on_message)
             else:
                 self._callbacks = _callbacks()
                 self._slave = FMU2Slave(**kwargs)
-                self._slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+                with own_modules(self._unzipdir):
+                    self._slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as error:
             self.close()
             raise CosimError(f"{name}: cannot instantiate {self.path.name}: {error}") from error
@@ -338,7 +342,8 @@ class Fmu:
     def reset(self) -> None:
         """``fmi2Reset``: back to the instantiated state with the FMU's default values."""
         try:
-            self._slave.reset()
+            with own_modules(self._unzipdir):  # a binding may create the slave again
+                self._slave.reset()
         except Exception as error:
             raise self._fail(f"{self.api}Reset", error) from error
 
