@@ -22,3 +22,22 @@ def test_is_zero_where_the_power_overflows(r, n):
 
 def test_exp_is_zero_above_the_threshold():
     assert math.exp(-EXP_ZERO_ABOVE) == 0.0 and math.exp(-745.0) > 0.0
+
+
+def test_bind_c_math_binds_the_python_functions_and_keeps_what_is_there():
+    from fmu_common.floats import C_MATH, bind_c_math
+
+    namespace = {"c_exp": abs}  # as a compiled module's own C function would be kept
+    bind_c_math(namespace)
+    assert namespace["c_exp"] is abs
+    assert {k: v for k, v in namespace.items() if k != "c_exp"} == \
+        {k: v for k, v in C_MATH.items() if k != "c_exp"}
+    assert all(getattr(math, name[2:]) is function for name, function in C_MATH.items())
+
+
+def test_the_modules_that_call_c_math_names_have_them_bound_as_python():
+    from fmu_controller import adaptive
+    from fmu_plant import physics
+
+    for module in (physics, adaptive):
+        assert module.c_exp is math.exp and module.c_sqrt is math.sqrt

@@ -95,6 +95,32 @@ def test_a_step_the_model_refuses_keeps_the_state_and_logs_why():
                                  "take; state kept")
 
 
+class DivergingOnce(AgcPlant):
+    """Diverges at the step from t = 2 ms only (to test the rollback after good steps)."""
+
+    def step(self, current_time, step_size):
+        super().step(current_time, step_size)
+        if abs(current_time - 2e-3) < 1e-9:
+            self.xdot = math.nan
+
+
+def test_the_rollback_after_good_steps_and_a_restore_is_the_restored_state():
+    # doStep reuses the values its finiteness check read as the next step's snapshot; a
+    # SetFMUstate in between must not leave the old snapshot in use
+    slave = started(DivergingOnce)
+    slave.set_real([vr(slave, "v")], [2.0])
+    assert slave.do_step(0.0, 1e-3)
+    state = slave._get_fmu_state()
+    assert slave.do_step(1e-3, 1e-3)
+    slave._set_fmu_state(state)          # back to t = 1 ms
+    assert slave.do_step(1e-3, 1e-3)     # the same step again, to t = 2 ms
+    at_2ms = slave._snapshot()
+    assert slave.do_step(2e-3, 1e-3) is False and "xdot = nan" in errors(slave)[-1]
+    assert slave._snapshot() == at_2ms and slave._time == 2e-3
+    slave._set_fmu_state(state)
+    assert slave.do_step(1e-3, 1e-3) and slave._snapshot() == at_2ms
+
+
 def test_communication_point_tolerance_accepts_host_rounding_only():
     slave = started()
     assert slave.do_step(0.0, 1e-3)
@@ -154,6 +180,15 @@ def test_model_description_has_units_bounds_and_structure():
 def test_name_clash_with_a_base_attribute_is_rejected():
     class Clash(AgcPlant):
         OUTPUTS = AgcPlant.OUTPUTS + (Var("vars", "1", 0.0, "clashes"),)
+
+    with pytest.raises(ValueError, match="clashes"):
+        Clash(instance_name="test")
+
+
+def test_name_clash_with_a_class_attribute_is_rejected():
+    # variables are read from the instance dict: a property or method of that name would hide
+    class Clash(AgcPlant):
+        OUTPUTS = AgcPlant.OUTPUTS + (Var("validate", "1", 0.0, "a method's name"),)
 
     with pytest.raises(ValueError, match="clashes"):
         Clash(instance_name="test")
