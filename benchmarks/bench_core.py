@@ -2,11 +2,11 @@
 
 Self-contained: builds the plant and the adaptive controller twice into a temporary folder,
 with the compiled core (``orchestrator.compile_core``) and with ``--pure-python``, from the
-sources as they are, so it measures whatever the models are when it is run. Every FMU of a
-process shares one interpreter and so one copy of each model module; each core is therefore
-timed in a child process of its own (``--child``), which loads its FMUs before anything imports
-the model packages, then times, interleaved, ``--repeats`` times (medians, CPU time of the
-thread, which no other thread of the process disturbs):
+sources as they are, so it measures whatever the models are when it is run. Each core is timed
+in child processes of its own (``--child``; the master gives each FMU its own bundled modules,
+``orchestrator.isolation``, and the child checks which files they are), interleaved,
+``--repeats`` times (medians, CPU time of the thread, which no other thread of the process
+disturbs):
 
 (a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs;
 (b)  the same loop without FMI (``orchestrator.direct``) on the pure-Python modules of the
@@ -245,6 +245,9 @@ def main():
           f"pure core: a/b = {rp['a/b']:.2f})")
     print(f"(a - b') / e, compiled = {rc['overhead/e']:.2f}   (target <= 1.3: "
           f"{verdict(rc['overhead/e'] <= 1.3)}; pure core: {rp['overhead/e']:.2f})")
+    print(f"floor: the empty pythonfmu loop costs e/b = "
+          f"{statistics.median(r['median']['e'] / r['median']['b'] for r in runs['compiled']):.2f}"
+          " of the plain-Python loop")
     print(f"model's own cost b'/b: compiled {m['compiled']['b_core'] / m['compiled']['b']:.2f}; "
           f"FMU loop a_pure / a_compiled = {m['pure']['a'] / m['compiled']['a']:.2f}; "
           f"libcosim c_pure / c_compiled = {m['pure']['c'] / m['compiled']['c']:.2f} "
