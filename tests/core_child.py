@@ -31,14 +31,17 @@ def preload(fmu_dir: Path) -> list[str]:
     model modules from their own ``resources/``. Their log messages."""
     from fmu_harness import Harness
 
-    messages = []
+    from orchestrator.isolation import modules_of
+
+    messages, modules = [], {}
     for name in (PLANT, "AdaptiveBacksteppingController"):
         harness = Harness(fmu_dir / f"{name}.fmu")
         harness.start()
         harness.step(1e-3)
         messages += [text for _, text in harness.messages]
+        modules.update(modules_of(harness.unzipdir))  # what the FMU imported from resources/
         harness.close()
-    return messages
+    return messages, modules
 
 
 def report(fmu_dir: Path, quick: bool = True) -> dict:
@@ -76,8 +79,8 @@ def main(mode: str, fmu_dir: str, out: str) -> None:
     import numpy as np
 
     fmu_dir = Path(fmu_dir)
-    messages = preload(fmu_dir)
-    modules = {name: getattr(module, "__file__", None) for name, module in sys.modules.items()
+    messages, loaded = preload(fmu_dir)
+    modules = {name: getattr(module, "__file__", None) for name, module in loaded.items()
                if name.startswith(("fmu_plant.", "fmu_controller."))}
     signals = (libcosim(fmu_dir) if mode == "libcosim" else
                report(fmu_dir, quick=mode == "report"))

@@ -1,11 +1,14 @@
 """A small fmpy driver for tests: one FMU instance, its log captured, values by name."""
 from __future__ import annotations
 
+import contextlib
 import shutil
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+
+from orchestrator.isolation import own_modules
 
 
 class Harness:
@@ -14,7 +17,7 @@ class Harness:
     ``messages`` holds ``(status, text)`` tuples; ``status`` is the FMI status of the message.
     """
 
-    def __init__(self, path, instance_name="instance", unzipdir=None):
+    def __init__(self, path, instance_name="instance", unzipdir=None, isolate=True):
         self.md = read_model_description(str(path))
         self.unzipdir = unzipdir or extract(str(path))
         self._own_unzipdir = unzipdir is None
@@ -32,7 +35,10 @@ class Harness:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        # the FMU's bundled code, not this process's source (orchestrator.isolation); without
+        # ``isolate``, as a plain host does it (the binary's own behaviour, for its bug probes)
+        with own_modules(self.unzipdir) if isolate else contextlib.nullcontext():
+            self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
         self.time = 0.0
 
     def start(self, start_values=None, start_time=0.0):

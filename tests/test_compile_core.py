@@ -165,6 +165,26 @@ def test_an_extension_that_does_not_load_falls_back_to_its_py(fmu_dir, tmp_path)
     assert len(fell_back) == 2 and fell_back[1].endswith("): fmu_plant.physics"), text
 
 
+@needs_compiler
+def test_a_compiled_slave_core_that_does_not_load_falls_back_and_the_fmu_runs(fmu_dir, tmp_path,
+                                                                              opened):
+    # the FMI layer's compiled modules (fmu_common.core, .floats) fall back like the model's
+    source, broken = fmu_dir / f"{build.PLANT}.fmu", tmp_path / f"{build.PLANT}.fmu"
+    extension = manifest(source)["compiled"]["fmu_common.core"]
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(broken, "w") as new:
+        for item in old.infolist():
+            data = old.read(item)
+            if item.filename == f"resources/fmu_common/{extension}":
+                data = b"\x7fELF, but not for this machine\n" * 64
+            new.writestr(item, data)
+    h = opened(broken)
+    h.set(v=1.0)
+    assert h.step(1e-3) == 0 and h.get("x") > 0.0
+    cores = [text for _, text in h.messages if text.startswith("model core:")]
+    assert cores and "its extension did not load" in cores[0] and "fmu_common.core" in cores[0]
+    assert "fmu_plant.physics" in cores[0].split("pure Python")[0]  # the model stays compiled
+
+
 # ---- same results ---------------------------------------------------------------------------
 @needs_compiler
 def test_compiled_and_pure_cores_agree_bit_for_bit_on_the_report_runs(report_runs):

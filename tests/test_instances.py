@@ -272,10 +272,11 @@ def test_numpy_probe_exits_cleanly_in_fmpy(tmp_path, numpy_import):
 
 SECOND_INSTANCE = '''
     from fmu_harness import Harness
-    first = Harness(PATH, "first").start({"x_ref": 5e-4})
+    # a plain host: the master's isolation keeps the script's modules, which hides the bug
+    first = Harness(PATH, "first", isolate=False).start({"x_ref": 5e-4})
     assert first.step(1e-3) == 0, first.errors()
     first.close()
-    second = Harness(PATH, "second").start({"x_ref": 5e-4})
+    second = Harness(PATH, "second", isolate=False).start({"x_ref": 5e-4})
     assert second.step(1e-3) == 0, second.errors()
     second.close()
     print("END")

@@ -48,7 +48,10 @@ def test_pin_does_nothing_where_there_is_no_library():
 
 
 def test_a_loaded_fmu_library_is_pinned_once(fmu_dir):
+    from orchestrator.isolation import modules_of
+
     harness = Harness(require_fmu(fmu_dir, "AgcPlant"), "pinned")
+    w = modules_of(harness.unzipdir)["fmu_common.pythonfmu_workarounds"]  # the FMU's own copy
     try:
         binaries = str(Path(harness.unzipdir).resolve() / "binaries")
         pinned = [path for path, _ in w._PINNED if path.startswith(binaries)]
