@@ -41,8 +41,10 @@ import sys
 
 #: the binary's static ``std::shared_ptr<pythonfmu::PyState>`` (anonymous namespace)
 PYSTATE_SYMBOL = b"_ZN12_GLOBAL__N_17pyStateE"
-#: (path, inode) -> RTLD_NODELETE handle, for each library pinned. Process-wide on purpose: it
-#: mirrors the libraries loaded in this process; one fmu_common copy serves all FMUs.
+#: (path, inode) -> RTLD_NODELETE handle, for each library pinned by this copy of the module:
+#: the FMUs that share a copy (all of a host that does not isolate them, or the instances of one
+#: FMU under orchestrator.isolation) pin their library once; a library belongs to one FMU folder,
+#: so two copies never pin the same one.
 _PINNED: dict = {}
 
 

@@ -338,7 +338,7 @@ def advance(x, u, dt, params):
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
     b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
     ceil = math.ceil
-    max_substeps, bristle_limit = MAX_SUBSTEPS, BRISTLE_LIMIT  # locals: C doubles when compiled
+    max_substeps, bristle_limit = MAX_SUBSTEPS, BRISTLE_LIMIT  # locals: C types when compiled
     n_left = ceil(dt / h_cap * (1.0 - 1e-12))
     h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 

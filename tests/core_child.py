@@ -26,20 +26,32 @@ PLANT = "AgcPlant"
 CONTROLLERS = ("PidController", "BacksteppingController", "AdaptiveBacksteppingController")
 
 
-def preload(fmu_dir: Path) -> list[str]:
+def preload(fmu_dir: Path, isolate: bool = True):
     """Instantiate, initialise and step the plant and one controller: their scripts import the
-    model modules from their own ``resources/``. Their log messages."""
+    model modules from their own ``resources/``. Their log messages and those modules. Without
+    ``isolate`` the modules stay in ``sys.modules``, as in a plain host, so that libcosim's
+    instances in this process (which it loads itself) share them."""
     from fmu_harness import Harness
+
+    import atexit
+    import shutil
+    import tempfile
+
+    from fmpy import extract
 
     from orchestrator.isolation import modules_of
 
     messages, modules = [], {}
     for name in (PLANT, "AdaptiveBacksteppingController"):
-        harness = Harness(fmu_dir / f"{name}.fmu")
+        # its own folder, kept after close: later imports of the package's other modules
+        # (libcosim's PID and backstepping instances) resolve there, not to the source tree
+        folder = extract(str(fmu_dir / f"{name}.fmu"), unzipdir=tempfile.mkdtemp())
+        atexit.register(shutil.rmtree, folder, True)
+        harness = Harness(fmu_dir / f"{name}.fmu", isolate=isolate, unzipdir=folder)
         harness.start()
         harness.step(1e-3)
         messages += [text for _, text in harness.messages]
-        modules.update(modules_of(harness.unzipdir))  # what the FMU imported from resources/
+        modules.update(modules_of(harness.unzipdir) if isolate else sys.modules)
         harness.close()
     return messages, modules
 
@@ -79,11 +91,13 @@ def main(mode: str, fmu_dir: str, out: str) -> None:
     import numpy as np
 
     fmu_dir = Path(fmu_dir)
-    messages, loaded = preload(fmu_dir)
-    modules = {name: getattr(module, "__file__", None) for name, module in loaded.items()
-               if name.startswith(("fmu_plant.", "fmu_controller."))}
+    messages, loaded = preload(fmu_dir, isolate=mode != "libcosim")
     signals = (libcosim(fmu_dir) if mode == "libcosim" else
                report(fmu_dir, quick=mode == "report"))
+    if mode == "libcosim":  # libcosim's instances import into this process's sys.modules
+        loaded = dict(sys.modules)
+    modules = {name: getattr(module, "__file__", None) for name, module in loaded.items()
+               if name.startswith(("fmu_plant.", "fmu_controller."))}
     np.savez(out, **{k: np.asarray(v, float) for k, v in signals.items()})
     print(json.dumps({"modules": modules, "messages": messages}))
 

@@ -60,11 +60,12 @@ def test_an_fmu_runs_its_own_compiled_modules_beside_the_source_tree(fmu_dir, pu
 
 def test_a_second_instance_and_a_reset_reuse_the_fmus_modules(fmu_dir):
     first = Fmu(require_fmu(fmu_dir, build.PLANT), "first")
-    second = Fmu(require_fmu(fmu_dir, build.PLANT), "second")
+    modules = physics_of(first)
+    second = Fmu(require_fmu(fmu_dir, build.PLANT), "second")   # the same unzip folder
     try:
-        modules = physics_of(first)
+        assert second._unzipdir == first._unzipdir and physics_of(second) is modules
         first.reset()
-        assert physics_of(second) is modules and physics_of(first) is modules
+        assert physics_of(first) is modules
         assert "fmu_plant.physics" not in sys.modules or \
             sys.modules["fmu_plant.physics"] is not modules
     finally:
@@ -88,3 +89,24 @@ def test_sys_modules_and_path_are_restored_even_when_instantiation_fails(tmp_pat
         assert isolation.modules_of(tmp_path)["somepackage"] is not marker
     finally:
         del sys.modules["somepackage"]
+
+
+def test_standard_library_and_compiled_host_packages_stay_shared(tmp_path):
+    # most extension modules (numpy's) cannot be loaded twice in one process
+    import json
+
+    import numpy
+
+    resources = tmp_path / "resources"
+    for package in ("numpy", "mine"):
+        (resources / package).mkdir(parents=True)
+        (resources / package / "__init__.py").write_text("")
+    (resources / "json.py").write_text("")
+    sys.modules["mine"] = marker = type(sys)("mine")
+    try:
+        with isolation.own_modules(tmp_path):
+            assert sys.modules["numpy"] is numpy and sys.modules["json"] is json
+            assert "mine" not in sys.modules
+        assert sys.modules["mine"] is marker and sys.modules["numpy"] is numpy
+    finally:
+        del sys.modules["mine"]

@@ -95,30 +95,42 @@ def test_a_step_the_model_refuses_keeps_the_state_and_logs_why():
                                  "take; state kept")
 
 
-class DivergingOnce(AgcPlant):
-    """Diverges at the step from t = 2 ms only (to test the rollback after good steps)."""
+class DivergingAt(AgcPlant):
+    """Diverges at the step from ``diverge_at`` only (to test the rollback after good steps)."""
+
+    diverge_at = -1.0
 
     def step(self, current_time, step_size):
         super().step(current_time, step_size)
-        if abs(current_time - 2e-3) < 1e-9:
+        if abs(current_time - self.diverge_at) < 1e-9:
             self.xdot = math.nan
 
 
-def test_the_rollback_after_good_steps_and_a_restore_is_the_restored_state():
+def test_a_refused_step_right_after_a_restore_rolls_back_to_the_restored_state():
     # doStep reuses the values its finiteness check read as the next step's snapshot; a
-    # SetFMUstate in between must not leave the old snapshot in use
-    slave = started(DivergingOnce)
+    # SetFMUstate in between must drop it, or the rollback would bring back t = 2 ms
+    slave = started(DivergingAt)
     slave.set_real([vr(slave, "v")], [2.0])
     assert slave.do_step(0.0, 1e-3)
-    state = slave._get_fmu_state()
+    state, at_1ms = slave._get_fmu_state(), slave._snapshot()
     assert slave.do_step(1e-3, 1e-3)
-    slave._set_fmu_state(state)          # back to t = 1 ms
-    assert slave.do_step(1e-3, 1e-3)     # the same step again, to t = 2 ms
+    assert slave._snapshot() != at_1ms
+    slave._set_fmu_state(state)                  # back to t = 1 ms
+    slave.diverge_at = 1e-3                      # and the step from there fails
+    assert slave.do_step(1e-3, 1e-3) is False and "xdot = nan" in errors(slave)[-1]
+    assert slave._snapshot() == at_1ms and slave._time == 1e-3
+
+
+def test_the_snapshot_of_the_last_step_serves_the_next_rollback():
+    slave = started(DivergingAt)
+    slave.set_real([vr(slave, "v")], [2.0])
+    assert slave.do_step(0.0, 1e-3) and slave.do_step(1e-3, 1e-3)
     at_2ms = slave._snapshot()
-    assert slave.do_step(2e-3, 1e-3) is False and "xdot = nan" in errors(slave)[-1]
+    slave.diverge_at = 2e-3
+    assert slave.do_step(2e-3, 1e-3) is False
     assert slave._snapshot() == at_2ms and slave._time == 2e-3
-    slave._set_fmu_state(state)
-    assert slave.do_step(1e-3, 1e-3) and slave._snapshot() == at_2ms
+    slave.diverge_at = -1.0                      # the same step again, now good
+    assert slave.do_step(2e-3, 1e-3) and slave._time == 3e-3
 
 
 def test_communication_point_tolerance_accepts_host_rounding_only():
