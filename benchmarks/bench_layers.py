@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from orchestrator import build  # noqa: E402
+from orchestrator.compile_core import Core  # noqa: E402
 from orchestrator.fmi import Fmu  # noqa: E402
 
 EMPTY_RAW = '''
@@ -259,7 +260,9 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="agc-bench-"))
     fmu_dir = args.fmus or tmp
     if args.fmus is None:
-        build.build_all(fmu_dir, names=[build.PLANT, bench_loop.CONTROLLER])
+        # the pure-Python core: the decomposition measures the source tree's layers
+        with Core(pure_python=True) as core:
+            build.build_all(fmu_dir, names=[build.PLANT, bench_loop.CONTROLLER], core=core)
     empty = build_empty(tmp)  # before any FMU is loaded (see report)
     loop = bench_loop.FmpyLoop(fmu_dir)
     loop.run(), loop.reset(), bench_loop.direct_run()

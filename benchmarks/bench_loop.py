@@ -35,6 +35,7 @@ import bench_layers  # noqa: E402
 from loops import (CONTROLLER, SCENARIO, CosimLoop, FmpyLoop, Stopwatch,  # noqa: E402,F401
                    direct_run, median_time)
 from orchestrator import build, scenario as scenarios  # noqa: E402
+from orchestrator.compile_core import Core  # noqa: E402
 from orchestrator.fmi import Fmu  # noqa: E402
 from orchestrator.system import agc_system  # noqa: E402
 
@@ -92,7 +93,10 @@ def main():
     fmu_dir = args.fmus
     if fmu_dir is None:
         fmu_dir = tmp
-        build.build_all(fmu_dir, names=[build.PLANT, CONTROLLER])
+        # the pure-Python core: bench_layers' decomposition measures the source tree's layers
+        # (bench_core.py compares the compiled core)
+        with Core(pure_python=True) as core:
+            build.build_all(fmu_dir, names=[build.PLANT, CONTROLLER], core=core)
     R, T = args.repeats, 3.0
     empty = bench_layers.build_empty(tmp)  # before any FMU is loaded (bench_layers.report)
 
@@ -121,8 +125,9 @@ def main():
     print(f"(c) libcosim (Jacobi), loaded once  {1e3 * m['c'] / T:8.1f} ms per simulated s")
     print(f"a/b = {m['a'] / m['b']:.2f} (target <= 1.5)   c/b = {m['c'] / m['b']:.2f}   "
           f"real-time factor of (a) = {T / m['a']:.1f} (target >= 40; of (b): {T / m['b']:.1f})")
-    print(f"in CPU time of this process: a/b = {cpu['a'] / cpu['b']:.2f}, c/b = "
-          f"{cpu['c'] / cpu['b']:.2f} (libcosim's worker threads included)")
+    process = watch.medians(process=True)
+    print(f"in CPU time of the timing thread: a/b = {cpu['a'] / cpu['b']:.2f}; of the process: "
+          f"c/b = {process['c'] / process['b']:.2f} (libcosim's worker threads included)")
     print(f"start-up, loading both FMUs: fmpy {1e3 * startup:.0f} ms, libcosim "
           f"{1e3 * m['c_load']:.0f} ms")
     print(f"agreement: max |x_a - x_b| = {max(abs(x_a - reference['x'])):.2e} m; x(3 s): "

@@ -25,9 +25,10 @@ CONTROLLER = build.CONTROLLERS["adaptive"]
 SCENARIO = "step-up"
 X_REF = 5e-4  # the step-up set-point
 
-def median_time(function, repeats, clock=time.process_time):
-    """Median seconds of ``function()``; by default CPU time of this process, which other
-    processes on a shared machine disturb less than wall time (there is no waiting here)."""
+def median_time(function, repeats, clock=time.thread_time):
+    """Median seconds of ``function()``; by default CPU time of the calling thread, which other
+    processes on a shared machine disturb less than wall time (there is no waiting here), and
+    other threads of this process not at all (libcosim leaves one busy: benchmarks/README.md)."""
     times = []
     for _ in range(repeats):
         start = clock()
@@ -37,19 +38,25 @@ def median_time(function, repeats, clock=time.process_time):
 
 
 class Stopwatch:
-    """Wall and CPU time of the runs of each loop, for medians of both."""
+    """Wall time, CPU time of the calling thread and of the whole process of the runs of each
+    loop, for medians of each (the process's includes libcosim's worker threads, and the thread
+    libcosim leaves busy after its first execution: benchmarks/README.md)."""
 
     def __init__(self):
-        self.wall, self.cpu = {}, {}
+        self.wall, self.cpu, self.process = {}, {}, {}
 
     def time(self, name, function):
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu, process = time.perf_counter(), time.thread_time(), time.process_time()
         function()
         self.wall.setdefault(name, []).append(time.perf_counter() - wall)
-        self.cpu.setdefault(name, []).append(time.process_time() - cpu)
+        self.cpu.setdefault(name, []).append(time.thread_time() - cpu)
+        self.process.setdefault(name, []).append(time.process_time() - process)
 
-    def medians(self, cpu=False):
-        return {k: statistics.median(v) for k, v in (self.cpu if cpu else self.wall).items()}
+    def medians(self, cpu=False, process=False):
+        """Medians of wall time; with ``cpu``, of the thread's CPU time; with ``process``, of
+        the process's."""
+        times = self.process if process else self.cpu if cpu else self.wall
+        return {k: statistics.median(v) for k, v in times.items()}
 
 
 # ---- the three loops ------------------------------------------------------------------------------
