@@ -121,8 +121,9 @@ class SlaveCore:
         self._dynamic_of = operator.itemgetter(*self._dynamic) if len(self._dynamic) > 1 \
             else (lambda values: tuple(values[n] for n in self._dynamic))
         #: the dynamic variables as the last doStep left them (its finiteness check read them),
-        #: which is the next step's rollback snapshot as long as nothing else wrote them: every
-        #: other call that can (initialisation, SetFMUstate) drops it
+        #: which is the next step's rollback snapshot as long as nothing else wrote them: only
+        #: doStep sets it, in step mode, and the two ways into step mode (ExitInitializationMode,
+        #: SetFMUstate) drop it
         self._saved = None
         self._apply_packed_start_values()
 
@@ -216,7 +217,6 @@ class SlaveCore:
                 self.log_error(self._failure)
                 return
             self._time = float(start_time)
-            self._saved = None
         except Exception:  # never let an exception reach the binary
             self.log_error(f"{self.CALLS['SetupExperiment']} failed:\n" + traceback.format_exc())
 
@@ -224,7 +224,6 @@ class SlaveCore:
         try:
             if self._guard("EnterInitializationMode", ("instantiated",)):
                 self._mode = "initialization"
-                self._saved = None
         except Exception:
             self.log_error(f"{self.CALLS['EnterInitializationMode']} failed:\n"
                            + traceback.format_exc())
@@ -289,7 +288,6 @@ class SlaveCore:
                 raise
             if refusal:  # the model could not take this step (its reason): keep the state
                 self._restore_dynamic(saved)
-                self._saved = saved
                 self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
                 return False
             after = self._dynamic_of(self.__dict__)
@@ -297,7 +295,6 @@ class SlaveCore:
                 bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
                 if bad:
                     self._restore_dynamic(saved)
-                    self._saved = saved
                     name, value = bad[0]
                     self.log_error(f"doStep at t = {current_time!r} produced {name} = "
                                    f"{value!r}; step rolled back and refused")
@@ -310,7 +307,9 @@ class SlaveCore:
             return False
 
     def _restore_dynamic(self, saved):
+        """Put the dynamic variables back to ``saved``, which is again the next snapshot."""
         self.__dict__.update(zip(self._dynamic, saved))
+        self._saved = saved
 
     # ---- variable access ------------------------------------------------------------------
     def get_real(self, vrs):
@@ -336,7 +335,6 @@ class SlaveCore:
         idempotent), so running it at each such read gives every host the same start; with
         impossible parameters the outputs stay as they are (the error comes at exit).
         """
-        self._saved = None
         try:
             if not self.validate():
                 self.initialize()

@@ -51,7 +51,8 @@ def preload(fmu_dir: Path, isolate: bool = True):
         harness.start()
         harness.step(1e-3)
         messages += [text for _, text in harness.messages]
-        modules.update(modules_of(harness.unzipdir) if isolate else sys.modules)
+        if isolate:  # else they are in sys.modules, read after the run
+            modules.update(modules_of(harness.unzipdir))
         harness.close()
     return messages, modules
 
