@@ -8,12 +8,14 @@ in child processes of its own (``--child``; the master gives each FMU its own bu
 ``--repeats`` times (medians, CPU time of the thread, which no other thread of the process
 disturbs):
 
-(a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs;
+(a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs, on the
+     master's compiled stepping loop when it is built (``orchestrator.stepping``), and (a_py)
+     on its Python loop;
 (b)  the same loop without FMI (``orchestrator.direct``) on the pure-Python modules of the
      source tree, imported apart from the FMUs' copies;
 (b') the same loop without FMI on the modules the FMUs run (the model's own cost);
 (e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
-     floor of any pythonfmu loop;
+     floor of any pythonfmu loop; (e_py) the same on the master's Python loop;
 (c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
      its first execution libcosim leaves a thread that keeps one core busy for the life of the
      process, which would slow down and inflate everything timed after it in that process.
@@ -77,6 +79,7 @@ def child(fmu_dir: Path, repeats: int) -> dict:
     thread); medians."""
     import bench_layers
     from loops import FmpyLoop, direct_run
+    from orchestrator import stepping
     from orchestrator.system import System
 
     # before any FMU is loaded: after, "import pythonfmu" finds an FMU's copy, without binaries
@@ -105,10 +108,25 @@ def child(fmu_dir: Path, repeats: int) -> dict:
     empty.connect("e1.y", "e2.u")
     empty.connect("e2.y", "e1.u")
 
-    cases = {"a": lambda: (loop.run(), loop.reset()),
-             "b": lambda: direct_run(pure_direct, pure_law),
-             "b_core": lambda: direct_run(core_direct, core_law),
-             "e": lambda: empty.run(T, 1e-3, progress=False)}
+    def on_python_loop(run):
+        """``run`` with the master on its Python loop (orchestrator.stepping)."""
+        def wrapped():
+            before = os.environ.get(stepping.CHOICE_VARIABLE)
+            os.environ[stepping.CHOICE_VARIABLE] = "python"
+            try:
+                return run()
+            finally:
+                if before is None:
+                    del os.environ[stepping.CHOICE_VARIABLE]
+                else:
+                    os.environ[stepping.CHOICE_VARIABLE] = before
+        return wrapped
+
+    run_a = lambda: (loop.run(), loop.reset())  # noqa: E731
+    run_e = lambda: empty.run(T, 1e-3, progress=False)  # noqa: E731
+    cases = {"a": run_a, "b": lambda: direct_run(pure_direct, pure_law),
+             "b_core": lambda: direct_run(core_direct, core_law), "e": run_e,
+             "a_py": on_python_loop(run_a), "e_py": on_python_loop(run_e)}
     for run in cases.values():  # warm-up: imports, first calls
         run()
     times = {k: [] for k in cases}
@@ -117,9 +135,11 @@ def child(fmu_dir: Path, repeats: int) -> dict:
             start = time.thread_time()
             run()
             times[name].append(time.thread_time() - start)
+    loop.run()
     same = bool((loop.result["plant.x"] == direct_run(core_direct, core_law)["x"]).all())
     return {"median": {k: statistics.median(v) for k, v in times.items()},
-            "loaded": loaded, "a_equals_b_core": same}
+            "loaded": loaded, "a_equals_b_core": same, "master_loop": stepping.describe(),
+            "a_loop": loop.result.meta["master_loop"]}
 
 
 def cosim_child(fmu_dir: Path, repeats: int) -> dict:
@@ -225,6 +245,9 @@ def main():
         "a/b": statistics.median(r["median"]["a"] / r["median"]["b"] for r in results),
         "overhead/e": statistics.median((r["median"]["a"] - r["median"]["b_core"])
                                         / r["median"]["e"] for r in results),
+        "a_py/b": statistics.median(r["median"]["a_py"] / r["median"]["b"] for r in results),
+        "overhead_py/e_py": statistics.median((r["median"]["a_py"] - r["median"]["b_core"])
+                                              / r["median"]["e_py"] for r in results),
         "c/b": statistics.median(r["median"]["c"] / r["median"]["b"] for r in results)}
         for core, results in runs.items()}
 
@@ -233,10 +256,14 @@ def main():
           f"interleaved runs in each of {args.rounds} child processes per core; "
           f"{os.cpu_count()} cores, load average {load:.1f} at the start")
     print(f"{'ms per simulated s (CPU)':44s} {'compiled':>9s} {'pure':>9s}")
+    print(f"master loop: {runs['compiled'][0]['master_loop']}; (a) and (e) ran on "
+          f"{runs['compiled'][0]['a_loop']}, (a_py) and (e_py) on its Python loop")
     for key, label in (("a", "(a) fmpy master on the FMUs"),
+                       ("a_py", "(a_py) the same, the master's Python loop"),
                        ("b", "(b) direct, pure Python, no FMI"),
                        ("b_core", "(b') direct on the FMUs' own modules"),
                        ("e", "(e) master on two empty pythonfmu FMUs"),
+                       ("e_py", "(e_py) the same, the master's Python loop"),
                        ("c", "(c) libcosim on the FMUs (wall)")):
         print(f"{label:44s} {ms(m['compiled'][key]):9.1f} {ms(m['pure'][key]):9.1f}")
     rc, rp = ratio["compiled"], ratio["pure"]
@@ -245,6 +272,9 @@ def main():
           f"pure core: a/b = {rp['a/b']:.2f})")
     print(f"(a - b') / e, compiled = {rc['overhead/e']:.2f}   (target <= 1.3: "
           f"{verdict(rc['overhead/e'] <= 1.3)}; pure core: {rp['overhead/e']:.2f})")
+    print(f"with the master's Python loop: a_py / b = {rc['a_py/b']:.2f}, (a_py - b') / e_py = "
+          f"{rc['overhead_py/e_py']:.2f} (pure core: {rp['a_py/b']:.2f}, "
+          f"{rp['overhead_py/e_py']:.2f})")
     print(f"floor: the empty pythonfmu loop costs e/b = "
           f"{statistics.median(r['median']['e'] / r['median']['b'] for r in runs['compiled']):.2f}"
           " of the plain-Python loop")

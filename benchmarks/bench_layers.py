@@ -13,10 +13,14 @@ minimum of ``repeats`` batches for the single-call figures:
 
 ``bench_loop.py`` prints this after its figures; alone: ``.venv/bin/python
 benchmarks/bench_layers.py [--fmus DIR] [--repeats 5]``.
+
+The master runs its Python loop here (``AGC_COSIM_MASTER_LOOP=python``, unless set):
+the decomposition is of its Python layers; ``bench_core.py`` times the compiled loop.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import contextlib
 import cProfile
 import ctypes
@@ -250,6 +254,7 @@ def report(loop, a: float, b: float, tmp: Path, repeats: int, empty=None) -> Non
 
 
 def main():
+    os.environ.setdefault("AGC_COSIM_MASTER_LOOP", "python")  # see the docstring
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import loops as bench_loop  # the loops, not the other benchmark: no import cycle
 

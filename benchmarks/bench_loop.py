@@ -15,6 +15,9 @@ with recording, in a child process (peak resident set ``VmHWM``; ``--tracemalloc
 Python heap peak of the run, slowly).
 
 Run: ``.venv/bin/python benchmarks/bench_loop.py [--fmus DIR] [--repeats 5] [--no-memory]``.
+
+The master runs its Python loop here (``AGC_COSIM_MASTER_LOOP=python``, unless set):
+the decomposition is of its Python layers; ``bench_core.py`` times the compiled loop.
 """
 from __future__ import annotations
 
@@ -77,6 +80,7 @@ def memory(fmu_dir: Path, trace: bool) -> dict:
 
 # ---- main ------------------------------------------------------------------------------------------
 def main():
+    os.environ.setdefault("AGC_COSIM_MASTER_LOOP", "python")  # see the docstring
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--fmus", type=Path, default=None, help="folder with the built FMUs "
                         "(default: build them into a temporary folder)")

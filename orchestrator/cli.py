@@ -400,6 +400,15 @@ def _version() -> str:
         return "(not installed)"
 
 
+def _master_loop() -> str:
+    from orchestrator import stepping
+
+    try:
+        return stepping.describe()
+    except CosimError as error:  # a bad AGC_COSIM_MASTER_LOOP: say so, --version still works
+        return str(error)
+
+
 #: libraries whose debug output is noise to a user of -vv: kept at warnings
 QUIET_LOGGERS = ("matplotlib", "PIL", "fsspec", "asyncio", "distributed", "tornado", "bokeh")
 
@@ -422,7 +431,8 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="log more (-v: info, -vv: debug, with every FMU message and call "
                              "of the master, the fmu.<instance> loggers)")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {_version()}; master loop: {_master_loop()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for cmd in COMMANDS.values():
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)

@@ -326,6 +326,20 @@ class Fmu:
             return step3(c, t, h, no_set_state_prior, event, stop, early, last)
         return set_real, do_step, get_real
 
+    def entry_points(self) -> dict:
+        """The addresses of the hot calls, for the compiled stepping loop (``set``, ``step``,
+        ``get``: fmi2SetReal, fmi2DoStep, fmi2GetReal or fmi3SetFloat64, fmi3DoStep,
+        fmi3GetFloat64), ``fmi3`` and ``hold_gil``: true for a pythonfmu FMU, whose binary
+        takes the GIL in each call from the calling thread, so that releasing it before the
+        call is only a cost (``orchestrator/_stepper.pyx``)."""
+        dll = self._slave.dll
+        names = (("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64") if self.api == "fmi3"
+                 else ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        address = [ctypes.cast(getattr(dll, n), ctypes.c_void_p).value for n in names]
+        tool = self.description.generationTool or ""
+        return {"set": address[0], "step": address[1], "get": address[2],
+                "fmi3": self.api == "fmi3", "hold_gil": tool.startswith("PythonFMU")}
+
     def step_error(self, status: int, time: float) -> CosimError:
         """The error for a ``fmi2DoStep`` at ``time`` that returned ``status``."""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)

@@ -32,20 +32,21 @@ and ``controller.e`` the error of the sample at ``t_k``.
 Speed: value references are resolved once; connected inputs go through one preallocated ctypes
 buffer per component (one ``fmi2SetReal`` a step), scenario inputs are set only at the steps
 where they change, and outputs are read by one ``fmi2GetReal`` straight into the preallocated
-numpy recording. The master itself adds a few microseconds a step; the rest is the FMUs.
+numpy recording. The steps run in :mod:`orchestrator.stepping`: in C between events when
+its compiled loop is built (the FMUs' functions called directly, under a microsecond a step
+for the master), else in Python (a few microseconds a step); same calls, same results.
 """
 from __future__ import annotations
 
 import ctypes
 import math
 import sys
-import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
-import numpy as np
 
+from orchestrator import stepping
 from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches, is_real
 from orchestrator.results import Result
 
@@ -184,6 +185,7 @@ class System:
         unknown = set(lent) - set(self.components)
         if unknown:
             raise CosimError(f"instances {sorted(unknown)} are not components of the system")
+        loop = stepping.choice()  # before loading anything: a bad AGC_COSIM_MASTER_LOOP
         fmus: dict[str, Fmu] = {}
         try:
             for name in order:
@@ -192,14 +194,15 @@ class System:
                          dict(input_functions or {}), start_time, h, n, record)
             plan.span = float(stop_time) - float(start_time)
             plan.initialise(start_time, stop_time)
-            data = plan.loop(coupling == "jacobi", progress)
+            data = stepping.run(plan, coupling == "jacobi", progress, loop)
             for fmu in fmus.values():
                 fmu.terminate()
         finally:
             for name, fmu in fmus.items():
                 if name not in lent:
                     fmu.close()
-        info = dict(stop_time=stop_time, step_size=h, coupling=coupling, order=order)
+        info = dict(stop_time=stop_time, step_size=h, coupling=coupling, order=order,
+                    master_loop=loop)
         info.update(meta or {})
         return Result(plan.columns, data, info)
 
@@ -309,70 +312,6 @@ class _Plan:
                                  f"{': ' + reason[0] if reason else ''}; last log messages:\n"
                                  f"{fmu.log_tail()}")
 
-    def loop(self, jacobi: bool, progress: bool) -> np.ndarray:
-        n, h, t0, width = self.n, self.h, self.t0, len(self.columns)
-        data = np.zeros((n + 1, width))
-        # t_k = t0 + k*span/n, not an accumulated sum: 2502*5.0/5000 is exactly 2.502.
-        times = (t0 + np.arange(n + 1) * self.span / n).tolist()
-        data[:, 0] = times
-        base, row_bytes = data.ctypes.data, width * 8
-        flat = memoryview(data.reshape(-1))
-        steps = []
-        for name in self.order:
-            fmu = self.fmus[name]
-            set_real, do_step, get_real = fmu.fast_calls()
-            out_vr, n_out = fmu.value_references(self.outputs[name]), len(self.outputs[name])
-            linked, external = self.linked[name], self.external[name]
-            links = [(j, column, 1 if (after and not jacobi) else 0)
-                     for j, column, after in self.links[name]]
-            steps.append((fmu, fmu.component, set_real, do_step, get_real, linked.vr, linked.n,
-                          linked.address, linked.buffer, links, out_vr, n_out,
-                          self.out_offset[name] * 8, external))
-            if n_out and get_real(fmu.component, out_vr, n_out, base + self.out_offset[name] * 8) > 1:
-                raise CosimError(f"{name}: fmi2GetReal of the initial outputs failed\n"
-                                 f"{fmu.log_tail()}")
-        events, functions = self.events, self.functions
-        externals = self.external
-        bar = _ProgressBar(n) if progress else None
-        for k in range(n):
-            t = times[k]
-            dirty = ()
-            if k in events or functions:
-                for inst, j, value in events.get(k, ()):
-                    externals[inst].buffer[j] = value
-                for inst, j, f in functions:
-                    externals[inst].buffer[j] = check_finite(f"input function at t = {t}", f(t))
-                dirty = {inst for inst, _, _ in events.get(k, ())} | {f[0] for f in functions}
-            row = k * width
-            if jacobi:  # every input from the outputs at t_k, before anyone steps
-                for step in steps:
-                    buf = step[8]
-                    for j, column, _ in step[9]:
-                        buf[j] = flat[row + column]
-            for (fmu, c, set_real, do_step, get_real, in_vr, n_in, in_addr, buf, links,
-                 out_vr, n_out, out_off, external) in steps:
-                if not jacobi:
-                    for j, column, after in links:
-                        buf[j] = flat[row + after * width + column]
-                if n_in and set_real(c, in_vr, n_in, in_addr) > 1:
-                    raise CosimError(f"{fmu.name}: fmi2SetReal at t = {t:.9g} s failed\n"
-                                     f"{fmu.log_tail()}")
-                if fmu.name in dirty and set_real(c, external.vr, external.n,
-                                                  external.address) > 1:
-                    raise CosimError(f"{fmu.name}: setting {', '.join(external.names)} at "
-                                     f"t = {t:.9g} s failed\n{fmu.log_tail()}")
-                status = do_step(c, t, h, 1)
-                if status > 1:
-                    raise fmu.step_error(status, t)
-                if n_out and get_real(c, out_vr, n_out, base + (k + 1) * row_bytes + out_off) > 1:
-                    raise CosimError(f"{fmu.name}: fmi2GetReal at t = {t + h:.9g} s failed\n"
-                                     f"{fmu.log_tail()}")
-            if bar is not None and not k & 511:
-                bar.update(k)
-        if bar is not None:
-            bar.close()
-        return data
-
 
 def _require(fmu: Fmu, variable: str, causality: str, context: str) -> None:
     var = fmu.variables.get(variable)
@@ -382,30 +321,6 @@ def _require(fmu: Fmu, variable: str, causality: str, context: str) -> None:
     if var.causality != causality or not is_real(var):
         raise CosimError(f"{context}: {fmu.name}.{variable} is a {var.causality} {var.type}, "
                          f"not a Real {causality}")
-
-
-class _ProgressBar:
-    """A one-line bar on stderr, drawn only once the run has taken more than a second."""
-
-    def __init__(self, n: int, width: int = 30):
-        self.n, self.width, self.start, self.drawn = n, width, _time.perf_counter(), False
-
-    def update(self, k: int) -> None:
-        elapsed = _time.perf_counter() - self.start
-        if elapsed < 1.0:
-            return
-        done = k / self.n
-        eta = elapsed * (1 - done) / done if done > 0 else float("nan")
-        filled = int(self.width * done)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * done:5.1f} % "
-                         f"ETA {eta:4.1f} s")
-        sys.stderr.flush()
-        self.drawn = True
-
-    def close(self) -> None:
-        if self.drawn:
-            sys.stderr.write("\r" + " " * (self.width + 24) + "\r")
-            sys.stderr.flush()
 
 
 def agc_system(plant_fmu, controller_fmu, plant_start: Mapping | None = None,

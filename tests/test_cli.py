@@ -416,3 +416,10 @@ def test_sensors_option_measures_through_the_sensor_set(capsys, fmu_dir, tmp_pat
     code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
                        "--sensors", "nope", "--fmus", fmu_dir)
     assert code == 2 and "no such sensor set" in err and "Traceback" not in err
+
+
+def test_a_bad_master_loop_choice_is_one_line(capsys, standin, monkeypatch):
+    monkeypatch.setenv("AGC_COSIM_MASTER_LOOP", "turbo")
+    code, _, err = agc(capsys, "run", "--scenario", "step-up", "--controller", "pid",
+                       "--fmus", standin)
+    assert_one_line_error(code, err, "AGC_COSIM_MASTER_LOOP='turbo' is not one of")

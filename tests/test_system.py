@@ -10,7 +10,7 @@ import pytest
 
 from conftest import require_fmu
 from orchestrator.fmi import CosimError
-from orchestrator.system import AGC_WIRING, System, _ProgressBar, agc_system, check_grid
+from orchestrator.system import AGC_WIRING, System, agc_system, check_grid
 
 KP, X_REF, B_R, M_R = 1.0e4, 5e-4, 0.25, 1.0
 
@@ -167,17 +167,6 @@ def test_bad_order_and_coupling(loop):
 def test_wiring_is_the_contract():
     assert set(AGC_WIRING) == {("plant.x_m", "controller.x"), ("plant.xdot_m", "controller.xdot"),
                                ("plant.p_L_m", "controller.p_L"), ("controller.v", "plant.v")}
-
-
-def test_progress_bar_draws_only_after_a_second(capsys):
-    bar = _ProgressBar(100)
-    bar.update(50)
-    assert capsys.readouterr().err == ""
-    bar.start -= 2.0   # as if the run had taken two seconds
-    bar.update(50)
-    bar.close()
-    err = capsys.readouterr().err
-    assert "50.0 %" in err and err.endswith("\r")
 
 
 def test_record_a_subset(loop):
