@@ -383,7 +383,11 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as stop:
         cli.main(["--version"])
     assert stop.value.code == 0
-    assert capsys.readouterr().out.strip() == f"agc-cosim {version('agc-cosim')}"
+    from orchestrator import stepping
+
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps the line
+    assert out == f"agc-cosim {version('agc-cosim')}; master loop: {stepping.describe()}"
+    assert out.split("master loop: ")[1].split()[0] in ("compiled", "python")
 
 
 def test_vv_shows_the_fmu_loggers_and_not_matplotlib(standin, tmp_path):

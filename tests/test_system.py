@@ -9,10 +9,20 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
+from orchestrator import stepping
 from orchestrator.fmi import CosimError
 from orchestrator.system import AGC_WIRING, System, agc_system, check_grid
 
 KP, X_REF, B_R, M_R = 1.0e4, 5e-4, 0.25, 1.0
+
+
+@pytest.fixture(autouse=True, params=["compiled", "python"])
+def master_loop(request, monkeypatch):
+    """Every test here on each of the master's loops (orchestrator/stepping.py)."""
+    if request.param == "compiled" and stepping._stepper is None:
+        pytest.skip(f"compiled loop not built: {stepping._WHY_NOT}")
+    monkeypatch.setenv(stepping.CHOICE_VARIABLE, request.param)
+    return request.param
 
 
 @pytest.fixture
@@ -27,8 +37,9 @@ def run(system, stop=0.05, **kw):
     return system.run(stop, 1e-3, **kw)
 
 
-def test_recording_layout(loop):
+def test_recording_layout(loop, master_loop):
     r = run(loop)
+    assert r.meta["master_loop"] == master_loop
     assert r.names[0] == "time" and r.data.shape == (51, len(r.names))
     assert r.names[1:4] == ["controller.v", "controller.x_d", "controller.e"]
     assert {"plant.x", "plant.xdot", "plant.p_L", "plant.F_f", "plant.z", "plant.u",
