@@ -36,9 +36,22 @@ except ImportError as error:  # not built (no compiler at install, another Pytho
 
 log = logging.getLogger("orchestrator.stepping")
 
+
+def _stale_warning() -> str:
+    """A warning when the built loop is older than its source beside it (an editable install
+    whose ``_stepper.pyx`` changed since ``pip install``), else ``""``."""
+    built = getattr(_stepper, "__file__", None) or ""
+    source = os.path.join(os.path.dirname(built), "_stepper.pyx")
+    if built and os.path.isfile(source) and os.path.getmtime(source) > os.path.getmtime(built):
+        return (f"{source} is newer than the compiled loop {os.path.basename(built)}: run "
+                "pip install -e . again to rebuild it")
+    return ""
+
+
 #: the environment variable that chooses the loop, and its values
 CHOICE_VARIABLE = "AGC_COSIM_MASTER_LOOP"
 CHOICES = ("auto", "python", "compiled")
+_STALE = _stale_warning() if _stepper is not None else ""
 #: a progress bar update (and, compiled, one call into the loop) every this many steps at most
 CHUNK = 512
 
@@ -61,14 +74,19 @@ def describe() -> str:
     if _stepper is None:
         return f"{loop} (the compiled loop is not built: {_WHY_NOT})"
     path = os.path.basename(getattr(_stepper, "__file__", "") or "")
+    stale = _stale_warning()
     return (f"{loop} ({CHOICE_VARIABLE}={os.environ.get(CHOICE_VARIABLE, 'auto')}; "
-            f"compiled loop {path})")
+            f"compiled loop {path}{'; ' + stale if stale else ''})")
 
 
 def run(plan, jacobi: bool, progress: bool, loop: str | None = None) -> np.ndarray:
     """The recording of ``plan`` (a ``system._Plan``) stepped to its end with ``loop``
     (``"compiled"`` or ``"python"``; default :func:`choice`)."""
     loop = loop or choice()
+    global _STALE
+    if loop == "compiled" and _STALE:  # once a process
+        log.warning(_STALE)
+        _STALE = ""
     log.debug("%d steps of %g s on the %s loop", plan.n, plan.h, loop)
     data = np.zeros((plan.n + 1, len(plan.columns)))
     # t_k = t0 + k*span/n, not an accumulated sum: 2502*5.0/5000 is exactly 2.502.

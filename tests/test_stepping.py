@@ -3,6 +3,7 @@ calls in the same order (fake FMUs whose C entry points record every call), the 
 bit for bit on the built FMUs (FMI 2 and FMI 3), both couplings, events and input functions;
 its errors; the choice of loop; the progress bar."""
 import ctypes
+import os
 import shutil
 import sysconfig
 from types import SimpleNamespace
@@ -320,3 +321,15 @@ def test_progress_bar_draws_only_after_a_second(capsys):
     bar.close()
     err = capsys.readouterr().err
     assert "50.0 %" in err and err.endswith("\r")
+
+
+@compiled
+def test_a_loop_older_than_its_source_is_told(tmp_path, monkeypatch):
+    built, source = tmp_path / "_stepper.so", tmp_path / "_stepper.pyx"
+    built.write_bytes(b"")
+    source.write_text("")
+    monkeypatch.setattr(stepping._stepper, "__file__", str(built), raising=False)
+    os.utime(built, (1_000_000, 1_000_000))
+    assert "newer than the compiled loop" in stepping._stale_warning()
+    os.utime(source, (1_000, 1_000))
+    assert stepping._stale_warning() == ""
