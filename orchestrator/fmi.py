@@ -46,6 +46,10 @@ _GET_SET_FLOAT64 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void
 _DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                              ctypes.c_bool, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                              ctypes.c_void_p)
+#: the hot calls of each API, SetReal, DoStep and GetReal (FMI 3: of Float64), as the master's
+#: loops make them and name them in messages
+HOT_CALLS = {"fmi2": ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"),
+             "fmi3": ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")}
 #: fmpy's variable types that the master treats as Real (FMI 2 Real, FMI 3 Float64)
 REAL_TYPES = ("Real", "Float64")
 
@@ -305,12 +309,13 @@ class Fmu:
         calls, with ``nValues = n`` and the flags of ``fmi3DoStep`` in a buffer of this object.
         """
         dll = self._slave.dll
+        set_name, step_name, get_name = HOT_CALLS[self.api]
         if self.api == "fmi2":
-            return (_GET_SET_REAL(("fmi2SetReal", dll)), _DO_STEP(("fmi2DoStep", dll)),
-                    _GET_SET_REAL(("fmi2GetReal", dll)))
-        set64 = _GET_SET_FLOAT64(("fmi3SetFloat64", dll))
-        get64 = _GET_SET_FLOAT64(("fmi3GetFloat64", dll))
-        step3 = _DO_STEP3(("fmi3DoStep", dll))
+            return (_GET_SET_REAL((set_name, dll)), _DO_STEP((step_name, dll)),
+                    _GET_SET_REAL((get_name, dll)))
+        set64 = _GET_SET_FLOAT64((set_name, dll))
+        get64 = _GET_SET_FLOAT64((get_name, dll))
+        step3 = _DO_STEP3((step_name, dll))
         # eventHandlingNeeded, terminateSimulation, earlyReturn, then lastSuccessfulTime
         self._step_flags = flags = (ctypes.c_double * 4)()
         base = ctypes.addressof(flags)
@@ -327,15 +332,13 @@ class Fmu:
         return set_real, do_step, get_real
 
     def entry_points(self) -> dict:
-        """The addresses of the hot calls, for the compiled stepping loop (``set``, ``step``,
-        ``get``: fmi2SetReal, fmi2DoStep, fmi2GetReal or fmi3SetFloat64, fmi3DoStep,
-        fmi3GetFloat64), ``fmi3`` and ``hold_gil``: true for a pythonfmu FMU, whose binary
-        takes the GIL in each call from the calling thread, so that releasing it before the
-        call is only a cost (``orchestrator/_stepper.pyx``)."""
+        """The addresses of the hot calls (:data:`HOT_CALLS`), for the compiled stepping loop:
+        ``set``, ``step``, ``get``; ``fmi3``; and ``hold_gil``: true for a pythonfmu FMU, whose
+        binary takes the GIL in each call from the calling thread, so that releasing it before
+        the call is only a cost (``orchestrator/_stepper.pyx``)."""
         dll = self._slave.dll
-        names = (("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64") if self.api == "fmi3"
-                 else ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
-        address = [ctypes.cast(getattr(dll, n), ctypes.c_void_p).value for n in names]
+        address = [ctypes.cast(getattr(dll, n), ctypes.c_void_p).value
+                   for n in HOT_CALLS[self.api]]
         tool = self.description.generationTool or ""
         return {"set": address[0], "step": address[1], "get": address[2],
                 "fmi3": self.api == "fmi3", "hold_gil": tool.startswith("PythonFMU")}

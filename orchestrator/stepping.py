@@ -25,7 +25,7 @@ import time as _time
 
 import numpy as np
 
-from orchestrator.fmi import CosimError, check_finite
+from orchestrator.fmi import HOT_CALLS, CosimError, check_finite
 
 try:
     from orchestrator import _stepper
@@ -109,8 +109,7 @@ class _Unit:
         self.set_real, self.do_step, self.get_real = self.fmu.fast_calls()
         self.out_vr = self.fmu.value_references(plan.outputs[name])
         self.n_out = len(plan.outputs[name])
-        self.calls = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64") \
-            if self.fmu.api == "fmi3" else ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+        self.calls = HOT_CALLS[self.fmu.api]  # for messages
         self.out_column = plan.out_offset[name]
         self.linked, self.external = plan.linked[name], plan.external[name]
         # (buffer index, source column, 1 if from row k+1: the source stepped before, G-S)

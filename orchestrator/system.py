@@ -45,7 +45,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
-
 from orchestrator import stepping
 from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches, is_real
 from orchestrator.results import Result

@@ -13,7 +13,7 @@ import pytest
 
 from conftest import require_fmu, require_fmu3
 from orchestrator import stepping
-from orchestrator.fmi import CosimError
+from orchestrator.fmi import HOT_CALLS, CosimError
 from orchestrator.system import System, _Plan, agc_system
 
 compiled = pytest.mark.skipif(stepping._stepper is None,
@@ -126,7 +126,7 @@ def test_failure_messages_name_the_call_and_time():
 
     unit = stepping._Unit.__new__(stepping._Unit)
     unit.name, unit.fmu = "plant", Fake()
-    unit.calls = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
+    unit.calls = HOT_CALLS["fmi3"]
     assert str(unit.failure(0, 3, 0.5, 0.001)) == ("plant: fmi3SetFloat64 at t = 0.5 s failed\n"
                                                    "the log")
     assert str(unit.failure(1, 3, 0.5, 0.001)) == "step 3 0.5"
