@@ -206,18 +206,14 @@ def _compiled_loop(plan, units, data, jacobi, bar) -> None:
     stops = sorted(k for k in plan.events if k < n) if not plan.functions else range(n)
     k = 0
     for stop in [*stops, n]:
-        while k < stop:  # steps without scenario inputs, in chunks for the progress bar
+        while k < stop:  # up to the next scenario input, in chunks for the progress bar
             end = min(stop, (k // CHUNK + 1) * CHUNK)
             _check(stepper.run(k, end), units, times, plan.h)
-            if bar is not None:
+            if bar is not None and not end & (CHUNK - 1):
                 bar.update(end)
             k = end
-        if stop < n:  # the step of an event or input function
+        if stop < n:  # the inputs of the step from t_stop, which the next chunk starts with
             _set_scenario_inputs(plan, units, stop, float(times[stop]))
-            _check(stepper.run(stop, stop + 1), units, times, plan.h)
-            if bar is not None and not stop & (CHUNK - 1):
-                bar.update(stop)
-            k = stop + 1
 
 
 def _check(result, units, times, h) -> None:
