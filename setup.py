@@ -1,8 +1,8 @@
-"""Builds the master's compiled stepping loop (``orchestrator/_stepper.pyx``) when it can.
+"""Builds the master's compiled stepping loop (``orchestrator/master/_stepper.pyx``) when it can.
 
 Everything else is in ``pyproject.toml``. The extension is optional: without a C compiler (or
 Cython) the install goes on with a warning and the master runs its Python loop, which gives the
-same results (``orchestrator/stepping.py``). ``pip install -e .`` puts the built module next to
+same results (``orchestrator/master/stepping.py``). ``pip install -e .`` puts the built module next to
 its source.
 """
 import os
@@ -12,8 +12,8 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 
-SOURCE = "orchestrator/_stepper.pyx"
-GENERATED = "orchestrator/_stepper.c"  # what Cython makes of it; sdists carry both
+SOURCE = "orchestrator/master/_stepper.pyx"
+GENERATED = "orchestrator/master/_stepper.c"  # what Cython makes of it; sdists carry both
 
 
 class OptionalBuildExt(build_ext):
@@ -45,18 +45,18 @@ class OptionalBuildExt(build_ext):
 
 def extensions():
     # No fused multiply-add, no fast-math: the loop does no arithmetic on values, but keep the
-    # flags of the model core (orchestrator/compile_core.py) all the same. optional: a compiler
+    # flags of the model core (orchestrator/build/compile_core.py) all the same. optional: a compiler
     # error skips the extension (setuptools warns) instead of failing the install.
     flags = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
     try:
         from Cython.Build import cythonize
     except ImportError as error:  # e.g. --no-build-isolation without Cython: the shipped .c
         if os.path.isfile(GENERATED):
-            return [Extension("orchestrator._stepper", [GENERATED], extra_compile_args=flags,
+            return [Extension("orchestrator.master._stepper", [GENERATED], extra_compile_args=flags,
                               optional=True)]
         OptionalBuildExt._skip(error)
         return []
-    stepper = Extension("orchestrator._stepper", [SOURCE], extra_compile_args=flags,
+    stepper = Extension("orchestrator.master._stepper", [SOURCE], extra_compile_args=flags,
                         optional=True)
     try:
         return cythonize([stepper], language_level=3, quiet=True)

@@ -1,17 +1,17 @@
 """The compiled model core against the pure-Python one: the issue's ratios, in one run.
 
 Self-contained: builds the plant and the adaptive controller twice into a temporary folder,
-with the compiled core (``orchestrator.compile_core``) and with ``--pure-python``, from the
+with the compiled core (``orchestrator.build.compile_core``) and with ``--pure-python``, from the
 sources as they are, so it measures whatever the models are when it is run. Each core is timed
 in child processes of its own (``--child``; the master gives each FMU its own bundled modules,
-``orchestrator.isolation``, and the child checks which files they are), interleaved,
+``orchestrator.master.isolation``, and the child checks which files they are), interleaved,
 ``--repeats`` times (medians, CPU time of the thread, which no other thread of the process
 disturbs):
 
 (a)  the 3 s step-up loop (1 ms) through the project's fmpy master on these FMUs, on the
-     master's compiled stepping loop when it is built (``orchestrator.stepping``), and (a_py)
+     master's compiled stepping loop when it is built (``orchestrator.master.stepping``), and (a_py)
      on its Python loop;
-(b)  the same loop without FMI (``orchestrator.direct``) on the pure-Python modules of the
+(b)  the same loop without FMI (``orchestrator.experiment.direct``) on the pure-Python modules of the
      source tree, imported apart from the FMUs' copies;
 (b') the same loop without FMI on the modules the FMUs run (the model's own cost);
 (e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
@@ -45,7 +45,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
-from orchestrator.compile_core import SLAVE_MODULES  # noqa: E402 - imports no model package
+from orchestrator.build.compile_core import SLAVE_MODULES  # noqa: E402 - imports no model package
 
 T = 3.0  # simulated seconds of one loop
 MODEL_PACKAGES = ("fmu_plant", "fmu_controller")
@@ -59,7 +59,7 @@ def source_tree_modules():
     """Import model modules from the source tree (``.py``) apart from the FMUs' copies: the
     FMUs keep the module objects they bound at import; ``sys.modules`` is restored after."""
     names = [n for n in sys.modules if n.split(".")[0] in SOURCE_PACKAGES
-             or n == "orchestrator.direct"]
+             or n == "orchestrator.experiment.direct"]
     saved_modules = {n: sys.modules.pop(n) for n in names}
     saved_path = list(sys.path)
     sys.path[:] = [str(ROOT)] + [p for p in sys.path if "resources" not in p]
@@ -68,7 +68,7 @@ def source_tree_modules():
         yield
     finally:
         for name in [n for n in sys.modules if n.split(".")[0] in SOURCE_PACKAGES
-                     or n == "orchestrator.direct"]:
+                     or n == "orchestrator.experiment.direct"]:
             del sys.modules[name]
         sys.modules.update(saved_modules)
         sys.path[:] = saved_path
@@ -79,24 +79,24 @@ def child(fmu_dir: Path, repeats: int) -> dict:
     thread); medians."""
     import bench_layers
     from loops import FmpyLoop, direct_run
-    from orchestrator import stepping
-    from orchestrator.system import System
+    from orchestrator.master import stepping
+    from orchestrator.master.system import System
 
     # before any FMU is loaded: after, "import pythonfmu" finds an FMU's copy, without binaries
     empty_path = bench_layers.build_empty(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
-    from orchestrator import isolation
+    from orchestrator.master import isolation
 
-    loop = FmpyLoop(fmu_dir)    # loads the FMUs, each on its own modules (orchestrator.isolation)
+    loop = FmpyLoop(fmu_dir)    # loads the FMUs, each on its own modules (orchestrator.master.isolation)
     folders = {name: fmu._unzipdir for name, fmu in loop.fmus.items()}
     own = {**isolation.modules_of(folders["plant"]), **isolation.modules_of(folders["controller"])}
     loaded = {n: m.__file__ for n, m in own.items()  # the modules, not the packages
               if n.split(".")[0] in MODEL_PACKAGES and "." in n and getattr(m, "__file__", None)}
-    sys.modules.pop("orchestrator.direct", None)
+    sys.modules.pop("orchestrator.experiment.direct", None)
     with isolation.own_modules(folders["plant"]):   # bound to the plant FMU's modules
-        core_direct = importlib.import_module("orchestrator.direct")
+        core_direct = importlib.import_module("orchestrator.experiment.direct")
     core_law = isolation.modules_of(folders["controller"])["fmu_controller.adaptive"]
     with source_tree_modules():
-        pure_direct = importlib.import_module("orchestrator.direct")
+        pure_direct = importlib.import_module("orchestrator.experiment.direct")
         pure_law = importlib.import_module("fmu_controller.adaptive")
         pure_floats = sys.modules["fmu_common.floats"].__file__
     assert pure_direct.physics.__file__.endswith(".py") and pure_law.__file__.endswith(".py")
@@ -109,7 +109,7 @@ def child(fmu_dir: Path, repeats: int) -> dict:
     empty.connect("e2.y", "e1.u")
 
     def on_python_loop(run):
-        """``run`` with the master on its Python loop (orchestrator.stepping)."""
+        """``run`` with the master on its Python loop (orchestrator.master.stepping)."""
         def wrapped():
             before = os.environ.get(stepping.CHOICE_VARIABLE)
             os.environ[stepping.CHOICE_VARIABLE] = "python"
@@ -162,7 +162,7 @@ def cosim_child(fmu_dir: Path, repeats: int) -> dict:
 def build(out: Path) -> dict:
     """``{core: folder}`` with the plant and the adaptive controller of each core."""
     from orchestrator import build as builder
-    from orchestrator.compile_core import Core
+    from orchestrator.build.compile_core import Core
 
     names = [builder.PLANT, builder.CONTROLLERS["adaptive"]]
     folders = {}
@@ -231,7 +231,7 @@ def main():
             result["median"].update(run_child(folder, args.repeats, "--cosim-child")["median"])
             runs[core].append(result)
     for core, results in runs.items():
-        # the slave modules stay source in both cores (orchestrator.compile_core.SLAVE_MODULES)
+        # the slave modules stay source in both cores (orchestrator.build.compile_core.SLAVE_MODULES)
         kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()
                  if os.path.basename(p).split(".")[0] + ".py" not in SLAVE_MODULES}
         expected = {core == "pure"}

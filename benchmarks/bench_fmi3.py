@@ -22,9 +22,10 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from orchestrator import build, build_fmi3  # noqa: E402
-from orchestrator.fmi import Fmu  # noqa: E402
-from orchestrator.system import agc_system  # noqa: E402
+from orchestrator import build  # noqa: E402
+from orchestrator.build import fmi3 as build_fmi3
+from orchestrator.master.fmi import Fmu  # noqa: E402
+from orchestrator.master.system import agc_system  # noqa: E402
 
 CONTROLLER = build.CONTROLLERS["adaptive"]
 PAIRS = {"2+2": ("2", "2"), "3+3": ("3", "3"), "2+3": ("2", "3"), "3+2": ("3", "2")}

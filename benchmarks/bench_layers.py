@@ -35,8 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from orchestrator import build  # noqa: E402
-from orchestrator.compile_core import Core  # noqa: E402
-from orchestrator.fmi import Fmu  # noqa: E402
+from orchestrator.build.compile_core import Core  # noqa: E402
+from orchestrator.master.fmi import Fmu  # noqa: E402
 
 EMPTY_RAW = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -140,7 +140,7 @@ def call_costs(path: Path, n: int = 20000, repeats: int = 5) -> dict:
 def empty_loop(path: Path, repeats: int) -> float:
     """Seconds of a 3 s run of the master on two empty FMUs wired in a loop (y -> u both ways):
     the master's own work plus 2 x (setReal, doStep, getReal) per step on no model."""
-    from orchestrator.system import System
+    from orchestrator.master.system import System
 
     system = System()
     for name in ("e1", "e2"):
@@ -192,7 +192,7 @@ LAYERS = (("plant physics (fmu_plant/physics.py)", ("fmu_plant",)),
           ("control law (fmu_controller/*)", ("fmu_controller",)),
           ("FMU layer: GuardedSlave (fmu_common/slave.py)", ("fmu_common",)),
           ("FMU layer: pythonfmu (get_real/set_real, ...)", ("pythonfmu",)),
-          ("master loop (orchestrator/system.py)", ("orchestrator",)))
+          ("master loop (orchestrator/master/system.py)", ("orchestrator",)))
 
 
 def profile(loop) -> list[tuple[str, float]]:

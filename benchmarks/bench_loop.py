@@ -2,10 +2,10 @@
 
 Prints, each the median of ``--repeats`` runs measured side by side (interleaved) in this process:
 
-(a) the project's fmpy master (``orchestrator.system``) on the built FMUs, instances loaded once
+(a) the project's fmpy master (``orchestrator.master.system``) on the built FMUs, instances loaded once
     and reset (fmi2Reset) between runs, so (a) is the loop; plus ``System.run`` as a user calls
     it, loading both FMUs every time;
-(b) the same loop on the plain physics and control functions, no FMI (``orchestrator.direct``);
+(b) the same loop on the plain physics and control functions, no FMI (``orchestrator.experiment.direct``);
 (c) the same FMUs stepped by libcosim (``libcosimpy``; its fixed-step algorithm is Jacobi);
 
 the ratios a/b and c/b, the real-time factor of (a), the start-up cost (loading both FMUs),
@@ -37,10 +37,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import bench_layers  # noqa: E402
 from loops import (CONTROLLER, SCENARIO, CosimLoop, FmpyLoop, Stopwatch,  # noqa: E402,F401
                    direct_run, median_time)
-from orchestrator import build, scenario as scenarios  # noqa: E402
-from orchestrator.compile_core import Core  # noqa: E402
-from orchestrator.fmi import Fmu  # noqa: E402
-from orchestrator.system import agc_system  # noqa: E402
+from orchestrator import build  # noqa: E402
+from orchestrator.experiment import scenario as scenarios
+from orchestrator.build.compile_core import Core  # noqa: E402
+from orchestrator.master.fmi import Fmu  # noqa: E402
+from orchestrator.master.system import agc_system  # noqa: E402
 
 def memory_child(fmu_dir: str, trace: bool) -> None:
     """In a child process: a 10 ms run (loads the FMUs and everything they import), then one

@@ -24,8 +24,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from orchestrator import build, coil as coils, mill  # noqa: E402
-from orchestrator.system import agc_system  # noqa: E402
+from orchestrator import build  # noqa: E402
+from orchestrator.mill import coil as coils, stand as mill
+from orchestrator.master.system import agc_system  # noqa: E402
 
 SECONDS = 3.0
 

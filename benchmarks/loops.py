@@ -2,7 +2,7 @@
 ``bench_core.py`` (one module, so that no benchmark imports another).
 
 (a) :class:`FmpyLoop`, the project's fmpy master on the built FMUs; (b) :func:`direct_run`, the
-same loop on the plain physics and law functions (``orchestrator.direct``); (c)
+same loop on the plain physics and law functions (``orchestrator.experiment.direct``); (c)
 :class:`CosimLoop`, the same FMUs in libcosim; and the timing helpers.
 """
 from __future__ import annotations
@@ -17,9 +17,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from orchestrator import build, scenario as scenarios  # noqa: E402
-from orchestrator.fmi import Fmu  # noqa: E402
-from orchestrator.system import AGC_WIRING, agc_system  # noqa: E402
+from orchestrator import build  # noqa: E402
+from orchestrator.experiment import scenario as scenarios
+from orchestrator.master.fmi import Fmu  # noqa: E402
+from orchestrator.master.system import AGC_WIRING, agc_system  # noqa: E402
 
 CONTROLLER = build.CONTROLLERS["adaptive"]
 SCENARIO = "step-up"
@@ -86,10 +87,10 @@ class FmpyLoop:
 
 def direct_run(direct=None, law=None):
     """(b): plant physics and the adaptive law in one Python loop; ``direct`` and ``law`` are
-    the ``orchestrator.direct`` and ``fmu_controller.adaptive`` module objects to run (default:
+    the ``orchestrator.experiment.direct`` and ``fmu_controller.adaptive`` module objects to run (default:
     those imported here)."""
     if direct is None:
-        from orchestrator import direct
+        from orchestrator.experiment import direct
     if law is None:
         from fmu_controller import adaptive as law
 
@@ -171,8 +172,8 @@ def sweep_rate(workers: int, job, blobs, draws, repeats: int) -> dict:
 
 def _physics_file():
     """The file the FMUs of this worker run ``fmu_plant.physics`` from (each FMU imports its
-    own, kept by ``orchestrator.isolation``; else this process's, which all FMUs share)."""
-    from orchestrator import isolation
+    own, kept by ``orchestrator.master.isolation``; else this process's, which all FMUs share)."""
+    from orchestrator.master import isolation
 
     files = sorted({getattr(m.get("fmu_plant.physics"), "__file__", None) or ""
                     for m in isolation._OWN.values()} - {""})

@@ -47,7 +47,7 @@ KINDS = ("parameter", "input", "output", "local")
 
 #: resources folder -> what describe_core said at the FMU's first instance in this process: a
 #: master may take the FMU's modules out of sys.modules between instantiations
-#: (orchestrator/isolation.py), and fmi2Reset creates the slave again outside of that
+#: (orchestrator/master/isolation.py), and fmi2Reset creates the slave again outside of that
 _CORE_INFO: dict = {}
 
 
@@ -127,7 +127,7 @@ class SlaveCore:
         self._saved = None
         self._apply_packed_start_values()
 
-    #: start values an SSP export packs into its copy of the FMU (orchestrator/ssp.py)
+    #: start values an SSP export packs into its copy of the FMU (orchestrator/archives/ssp.py)
     START_VALUES_FILE = "start_values.json"
 
     def _apply_packed_start_values(self) -> None:

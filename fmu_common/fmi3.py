@@ -1,6 +1,6 @@
 """The FMI 3.0 adapter of the slave core, over pythonfmu3: :class:`Fmi3Slave`.
 
-An FMI 3.0 script is generated at build time (``orchestrator/build_fmi3.py``) from the FMU's
+An FMI 3.0 script is generated at build time (``orchestrator/build/fmi3.py``) from the FMU's
 FMI 2 script, with the model made version-neutral by :func:`fmu_common.core.model_of`::
 
     from fmu_common.core import model_of

@@ -1,6 +1,6 @@
 """Which model core an FMU runs: its compiled modules, or their pure-Python source.
 
-The builder (``orchestrator.compile_core``) may put next to a model module ``m.py`` its
+The builder (``orchestrator.build.compile_core``) may put next to a model module ``m.py`` its
 compiled form ``m.cpython-311-x86_64-linux-gnu.so``; Python imports the extension when its ABI
 tag is this interpreter's, else the ``.py``. :func:`describe` tells which of the two each model
 module of this FMU is, from the modules actually loaded, beside what the build recorded in

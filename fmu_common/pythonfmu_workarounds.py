@@ -43,7 +43,7 @@ import sys
 PYSTATE_SYMBOL = b"_ZN12_GLOBAL__N_17pyStateE"
 #: (path, inode) -> RTLD_NODELETE handle, for each library pinned by this copy of the module:
 #: the FMUs that share a copy (all of a host that does not isolate them, or the instances of one
-#: FMU under orchestrator.isolation) pin their library once; a library belongs to one FMU folder,
+#: FMU under orchestrator.master.isolation) pin their library once; a library belongs to one FMU folder,
 #: so two copies never pin the same one.
 _PINNED: dict = {}
 

@@ -13,7 +13,7 @@ version-neutral :class:`~fmu_common.core.SlaveCore`. This adapter only adds what
 
 The binary finds the slave class by the text ``class Name(Fmi2Slave):`` in the FMU's script, so
 scripts import this class as ``Fmi2Slave``. The same model is built as FMI 3.0 by
-``orchestrator/build_fmi3.py`` (:func:`fmu_common.core.model_of`, :mod:`fmu_common.fmi3`).
+``orchestrator/build/fmi3.py`` (:func:`fmu_common.core.model_of`, :mod:`fmu_common.fmi3`).
 """
 from __future__ import annotations
 

@@ -112,7 +112,7 @@ setting must match the master. Cost: one 3-row map and a second friction estimat
 12 us per sample.
 
 Gains (``GAIN_SETS["full_state"]``, the default before issue 12, measured on the closed loop of
-``orchestrator.direct`` with ideal sensors; radii and the
+``orchestrator.experiment.direct`` with ideal sensors; radii and the
 kappa comparison with the one-step load estimate, omega_L = 1e9 rad/s):
 k1, k2, k3 = 120, 250, 410 1/s (the paper's ratios x10): on the loop's linear core
 (friction and dead band removed) sampled at 1 ms the spectral radius is 0.87 nominal and 0.98

@@ -1,7 +1,7 @@
 r"""Measurement model of the AGC loop: position encoder, velocity from it, pressure transducer.
 
 Plain functions of floats, free of FMI. The plant FMU publishes ``x_m``, ``xdot_m``, ``p_L_m``
-through :func:`measure`; :mod:`orchestrator.direct` calls the same functions, so both loops see
+through :func:`measure`; :mod:`orchestrator.experiment.direct` calls the same functions, so both loops see
 the same samples bit for bit. Every sample ``k`` (0 at initialisation, then one per
 communication step)::
 

@@ -45,7 +45,7 @@ def fmu_dir(tmp_path_factory) -> Path:
     to build is left out with its error kept, so the other FMUs' tests still run. A test that
     needs a given FMU gets its path from :func:`require_fmu`.
     """
-    from orchestrator.compile_core import Core
+    from orchestrator.build.compile_core import Core
 
     with Core() as core:
         return _build_every_fmu(tmp_path_factory.mktemp("fmus"), core, BUILD_ERRORS)
@@ -54,7 +54,7 @@ def fmu_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def pure_fmu_dir(tmp_path_factory) -> Path:
     """The FMUs of :func:`fmu_dir` built with ``--pure-python`` (the fallback core)."""
-    from orchestrator.compile_core import Core
+    from orchestrator.build.compile_core import Core
 
     errors: dict = {}
     with Core(pure_python=True) as core:
@@ -81,8 +81,8 @@ BUILD3_ERRORS: dict[str, str] = {}
 @pytest.fixture(scope="session")
 def fmu3_dir(tmp_path_factory) -> Path:
     """A folder with every FMU of the registry whose script exists, built as FMI 3.0
-    (``orchestrator.build_fmi3``); build errors are kept for :func:`require_fmu3`."""
-    from orchestrator import build_fmi3
+    (``orchestrator.build.fmi3``); build errors are kept for :func:`require_fmu3`."""
+    from orchestrator.build import fmi3 as build_fmi3
 
     out = tmp_path_factory.mktemp("fmus")
     for name, (script, _) in build.FMUS.items():

@@ -39,7 +39,7 @@ def preload(fmu_dir: Path, isolate: bool = True):
 
     from fmpy import extract
 
-    from orchestrator.isolation import modules_of
+    from orchestrator.master.isolation import modules_of
 
     messages, modules = [], {}
     for name in (PLANT, "AdaptiveBacksteppingController"):

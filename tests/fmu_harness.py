@@ -8,7 +8,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
-from orchestrator.isolation import own_modules
+from orchestrator.master.isolation import own_modules
 
 
 class Harness:
@@ -35,7 +35,7 @@ class Harness:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        # the FMU's bundled code, not this process's source (orchestrator.isolation); without
+        # the FMU's bundled code, not this process's source (orchestrator.master.isolation); without
         # ``isolate``, as a plain host does it (the binary's own behaviour, for its bug probes)
         with own_modules(self.unzipdir) if isolate else contextlib.nullcontext():
             self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)

@@ -224,7 +224,7 @@ def test_half_a_sample_of_feedforward_lead_serves_both_couplings():
     """The docstring's step 2, measured on the 0.5 mm step with ideal sensors: the default
     d = 0.5 is within 0.03 um of peak error in a Gauss-Seidel and a Jacobi loop; the d exact
     for the loop gives about 0.01 um, the one exact for the other loop about 0.04 um."""
-    from orchestrator.direct import simulate
+    from orchestrator.experiment.direct import simulate
 
     def peak(d, coupling):
         r = simulate(adaptive, {"sample_delay": d}, None, lambda t: 5e-4, lambda t: 0.0,

@@ -13,7 +13,7 @@ from fmu_common.variables import defaults
 from fmu_controller import adaptive
 from fmu_plant import physics
 from loop_jacobian import one_step_map, spectral_radius_at
-from orchestrator.direct import simulate
+from orchestrator.experiment.direct import simulate
 
 P = dict(defaults(adaptive.PARAMETERS), **adaptive.GAIN_SETS["full_state"], sample_delay=0.0)
 PLANT = physics.DEFAULTS

@@ -7,8 +7,8 @@ import pytest
 from fmu_common.variables import defaults
 from fmu_controller import backstepping as bs
 from fmu_plant import physics
-from orchestrator import metrics
-from orchestrator.direct import simulate
+from orchestrator.experiment import metrics
+from orchestrator.experiment.direct import simulate
 
 P = defaults(bs.PARAMETERS)
 PAPER = bs.GAIN_SETS["paper"]

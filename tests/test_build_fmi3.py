@@ -1,4 +1,4 @@
-"""``orchestrator/build_fmi3.py``: the FMI 3.0 build of every FMU of the registry."""
+"""``orchestrator/build/fmi3.py``: the FMI 3.0 build of every FMU of the registry."""
 from __future__ import annotations
 
 import math
@@ -10,8 +10,9 @@ from fmpy.validation import validate_fmu
 from pythonfmu3.builder import get_class_name
 
 from conftest import ROOT
-from orchestrator import build, build_fmi3, cli
-from orchestrator.fmi import Fmu
+from orchestrator import build, cli
+from orchestrator.build import fmi3 as build_fmi3
+from orchestrator.master.fmi import Fmu
 
 
 @pytest.mark.parametrize("name", tuple(build.FMUS))

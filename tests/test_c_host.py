@@ -163,7 +163,7 @@ def test_logger_callback_prints_the_fmu_messages(host, unzipped):
 def test_closed_loop_in_c_host_matches_the_project_master(host, unzipped, fmu_dir, name):
     """Two FMUs (two libraries, one interpreter) in one C process, Jacobi coupling as in the
     host: the final plant state equals the fmpy master's with coupling='jacobi', bit for bit."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     plant, ctrl = unzipped("AgcPlant"), unzipped(name)
     state = ("x", "xdot", "p_L", "z")

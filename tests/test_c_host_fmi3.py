@@ -81,7 +81,7 @@ def test_closed_loop_in_c_host_matches_the_master_and_restores_its_state(host, u
     """Plant and controller (two libraries, one interpreter) in one C process, Jacobi coupling:
     the final state equals the master's, bit for bit, and a state round trip through the
     serialised bytes at half time gives the same second half."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     plant, ctrl = unzipped("AgcPlant"), unzipped(name)
     state = ("x", "xdot", "p_L", "z")
@@ -116,7 +116,7 @@ def test_mixed_system_in_one_c_process(host, unzipped, fmu_dir, fmu3_dir, tmp_pa
     in one C process, whichever library starts the shared interpreter: the final state equals
     the master's on the same pair, bit for bit, and the process exits 0. Environment: both
     recipes (the venv's bin first on PATH, and PYTHONPATH)."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     name = "AdaptiveBacksteppingController"
     plant, ctrl = Unzipped(require_fmu(fmu_dir, "AgcPlant"), tmp_path), unzipped(name)

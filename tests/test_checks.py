@@ -1,4 +1,4 @@
-"""orchestrator.checks: the one validation of --set, --step and scenarios, against the FMUs.
+"""orchestrator.experiment.checks: the one validation of --set, --step and scenarios, against the FMUs.
 
 The argument checks are also drawn by hypothesis, through ``agc-cosim run`` itself: every
 drawn command either runs or fails with one line and exit code 2, never a traceback, and what
@@ -14,10 +14,11 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from conftest import require_fmu
-from orchestrator import checks, cli, scenario as scenarios
+from orchestrator.experiment import checks, scenario as scenarios
+from orchestrator import cli
 from orchestrator.build import CONTROLLERS, PLANT
-from orchestrator.fmi import CosimError
-from orchestrator.system import agc_system
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import agc_system
 
 
 @pytest.fixture(scope="module")

@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, require_fmu
-from orchestrator import build, cli, ssp
+from orchestrator import build, cli
+from orchestrator.cli import registry
+from orchestrator.cli.loop import ensure_fmus
+from orchestrator.archives import ssp
 from orchestrator.build import CONTROLLERS, PLANT
-from orchestrator.results import read_csv
+from orchestrator.master.results import read_csv
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +124,7 @@ def test_build(capsys, tmp_path):
 
 
 def test_subcommands_can_be_added(capsys):
-    @cli.command("hello", "say hello")
+    @registry.command("hello", "say hello")
     def hello(args):
         print(f"hello {args.name}")
         return 3
@@ -132,7 +135,7 @@ def test_subcommands_can_be_added(capsys):
         code, out, _ = agc(capsys, "hello", "--name", "AGC")
         assert (code, out) == (3, "hello AGC\n")
     finally:
-        del cli.COMMANDS["hello"]
+        del registry.COMMANDS["hello"]
 
 
 def test_compare_with_the_real_controllers(fmu_dir, tmp_path):
@@ -207,11 +210,11 @@ def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu
     for name in (PLANT, "PidController"):
         shutil.copy(require_fmu(fmu_dir, name), tmp_path / "dist")
         os.utime(tmp_path / "dist" / f"{name}.fmu", (1.0, 1.0))     # built in 1970
-    assert cli.ensure_fmus(None, ["pid"]) == Path("dist")
+    assert ensure_fmus(None, ["pid"]) == Path("dist")
     assert "older than the sources; building" in capsys.readouterr().err
     assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime > 1.0
     os.utime(tmp_path / "dist" / f"{PLANT}.fmu", (1.0, 1.0))
-    assert cli.ensure_fmus(tmp_path / "dist", ["pid"]) == tmp_path / "dist"
+    assert ensure_fmus(tmp_path / "dist", ["pid"]) == tmp_path / "dist"
     assert f"warning: {PLANT}.fmu in" in capsys.readouterr().err
     assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime == 1.0
 
@@ -383,7 +386,7 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as stop:
         cli.main(["--version"])
     assert stop.value.code == 0
-    from orchestrator import stepping
+    from orchestrator.master import stepping
 
     out = " ".join(capsys.readouterr().out.split())  # argparse wraps the line
     assert out == f"agc-cosim {version('agc-cosim')}; master loop: {stepping.describe()}"

@@ -1,8 +1,8 @@
-"""orchestrator.coil: the coils as data and their speed timeline."""
+"""orchestrator.mill.coil: the coils as data and their speed timeline."""
 import pytest
 
 from fmu_plant import electrodes, stand
-from orchestrator import coil
+from orchestrator.mill import coil
 
 
 @pytest.mark.parametrize("name", sorted(coil.COILS))

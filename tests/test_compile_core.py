@@ -1,4 +1,4 @@
-"""The compiled model core (orchestrator.compile_core): built, really loaded, same results.
+"""The compiled model core (orchestrator.build.compile_core): built, really loaded, same results.
 
 Every FMU of a process shares one interpreter, so the core an FMU runs is the first copy of its
 modules imported in that process; this test process imports the source tree. The cores are
@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, require_fmu
-from orchestrator import build, cli, compile_core
+from orchestrator import build, cli
+from orchestrator.build import compile_core
 
 COMPILER = compile_core.compiler_problem()
 needs_compiler = pytest.mark.skipif(bool(COMPILER), reason=f"no compiled core here: {COMPILER}")

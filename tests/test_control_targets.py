@@ -1,6 +1,6 @@
 """The control targets (issue 12) for the adaptive controller at its defaults, in every master.
 
-Loop of :func:`orchestrator.direct.simulate` (plant by RK4, controller sampled every 1 ms with
+Loop of :func:`orchestrator.experiment.direct.simulate` (plant by RK4, controller sampled every 1 ms with
 zero-order hold) in its three couplings: Gauss-Seidel controller-then-plant, Gauss-Seidel
 plant-then-controller, Jacobi (libcosim, ecos); with ideal sensors and with the realistic set of
 :mod:`fmu_plant.sensors` (encoder 0.1 um with 0.05 um noise, velocity from it, 40 kPa pressure
@@ -9,7 +9,7 @@ the coupling: the controller runs at its defaults everywhere. The FMUs are then 
 same trajectories in the project's master (to 1e-12 m), so every target holds for them too.
 
 Measures: "drive std at rest" is the standard deviation of ``v`` over the last second before
-the load step or the end; "no limit cycle" is the one score of :func:`orchestrator.metrics.
+the load step or the end; "no limit cycle" is the one score of :func:`orchestrator.experiment.metrics.
 oscillates` (over the last 0.5 s, the error swinging by more than 2 um or the command by more
 than 50 mV, periodically and without decaying: sensor noise is not periodic).
 """
@@ -25,8 +25,8 @@ import pytest
 from conftest import require_fmu
 from fmu_controller import adaptive, pid
 from fmu_plant import physics, sensors
-from orchestrator import metrics
-from orchestrator.direct import COUPLINGS, simulate
+from orchestrator.experiment import metrics
+from orchestrator.experiment.direct import COUPLINGS, simulate
 
 PLANT = physics.DEFAULTS
 STEP = 0.5e-3              # m
@@ -265,7 +265,7 @@ def test_fmus_at_their_defaults_follow_the_direct_loop(fmu_dir, coupling):
     """AgcPlant.fmu with the realistic sensor set and AdaptiveBacksteppingController.fmu at its
     defaults, a plain initialisation with x_ref = 0.5 mm as a start value (bumpless: approached
     along the prefilter), in the fmpy master: the direct loop's trajectory, to rounding."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"),
                         require_fmu(fmu_dir, "AdaptiveBacksteppingController"),
@@ -286,7 +286,7 @@ def test_fmus_at_their_defaults_follow_the_direct_loop(fmu_dir, coupling):
 def test_fmus_meet_the_load_step_target_in_every_coupling(fmu_dir, coupling):
     """The 200 kN load step through the FMUs (realistic sensors, defaults): the direct loop's
     trajectory to 1e-12 m, peak <= 36 um, back within 1 um in <= 0.1 s."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"),
                         require_fmu(fmu_dir, "AdaptiveBacksteppingController"),

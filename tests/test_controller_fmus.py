@@ -15,7 +15,7 @@ from fmpy.validation import validate_fmu
 from conftest import ROOT, require_fmu
 from fmu_controller import backstepping, common, pid
 from fmu_controller.pid_fmu import PidController
-from orchestrator.direct import simulate
+from orchestrator.experiment.direct import simulate
 
 NAN, INF = float("nan"), float("inf")
 ADAPTIVE = "AdaptiveBacksteppingController"

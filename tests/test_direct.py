@@ -1,4 +1,4 @@
-"""Tests of the FMI-free closed loop (:mod:`orchestrator.direct`)."""
+"""Tests of the FMI-free closed loop (:mod:`orchestrator.experiment.direct`)."""
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -9,7 +9,7 @@ import pytest
 from fmu_common.variables import Var
 from fmu_controller import adaptive, common, prefilter
 from fmu_plant import physics
-from orchestrator.direct import COLUMNS, simulate
+from orchestrator.experiment.direct import COLUMNS, simulate
 
 PLANT = physics.DEFAULTS
 

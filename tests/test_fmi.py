@@ -1,11 +1,11 @@
-"""orchestrator.fmi: loading, names, the FMU logger and the raw calls, through fmpy."""
+"""orchestrator.master.fmi: loading, names, the FMU logger and the raw calls, through fmpy."""
 import ctypes
 import logging
 
 import pytest
 
 from conftest import require_fmu
-from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches
+from orchestrator.master.fmi import CosimError, Fmu, check_finite, close_matches
 
 
 @pytest.fixture

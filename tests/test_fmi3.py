@@ -5,7 +5,7 @@ line here: it must build as FMI 3.0, validate with no problem, declare the same 
 causality, variability, unit, start, min/max, value reference), compute the same outputs bit for
 bit from the same inputs, refuse the same bad input with Discard (never Error or Fatal),
 restore its state bit for bit from the serialised bytes, and run in fmpy's own ``simulate``.
-Both versions are driven through the master's ``orchestrator.fmi.Fmu``.
+Both versions are driven through the master's ``orchestrator.master.fmi.Fmu``.
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from fmpy.validation import validate_fmu
 
 from conftest import require_fmu, require_fmu3
 from orchestrator import build
-from orchestrator.fmi import Fmu
+from orchestrator.master.fmi import Fmu
 
 NAMES = tuple(build.FMUS)
 STEP = 1e-3

@@ -1,4 +1,4 @@
-"""The master (``orchestrator.fmi``, ``orchestrator.system``, the CLI) with FMI 3.0 FMUs.
+"""The master (``orchestrator.master.fmi``, ``orchestrator.master.system``, the CLI) with FMI 3.0 FMUs.
 
 The closed loop of every controller runs with FMI 3.0 FMUs and with mixed systems (an FMI 2.0
 plant with an FMI 3.0 controller and the reverse), and gives the FMI 2.0 loop's recording to the
@@ -16,8 +16,8 @@ import pytest
 
 from conftest import ROOT, require_fmu, require_fmu3
 from orchestrator import build
-from orchestrator.fmi import CosimError, Fmu
-from orchestrator.system import agc_system
+from orchestrator.master.fmi import CosimError, Fmu
+from orchestrator.master.system import agc_system
 
 CONTROLLERS = tuple(build.CONTROLLERS.values())
 X_REF = 0.5e-3
@@ -85,8 +85,8 @@ def test_cli_runs_the_fmi3_fmus(fmu3_dir, tmp_path):
 
 MIXED_PROCESS = textwrap.dedent('''
     import sys
-    from orchestrator.fmi import Fmu
-    from orchestrator.system import agc_system
+    from orchestrator.master.fmi import Fmu
+    from orchestrator.master.system import agc_system
     fmi2, fmi3 = sys.argv[1], sys.argv[2]
     # several instances of both versions alive at once, then freed, then new ones
     for round_ in range(2):

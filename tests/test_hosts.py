@@ -1,4 +1,4 @@
-"""orchestrator.hosts: the environment a non-Python host needs, and clear errors without it.
+"""orchestrator.archives.hosts: the environment a non-Python host needs, and clear errors without it.
 (The ecos runs themselves are in tests/test_interop_ecos.py.)"""
 import signal
 import sys
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import hosts
-from orchestrator.fmi import CosimError
+from orchestrator.archives import hosts
+from orchestrator.master.fmi import CosimError
 
 
 def test_host_environment_preloads_libpython_and_puts_this_python_first():

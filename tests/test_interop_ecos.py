@@ -4,7 +4,7 @@ One archive exercises everything a host must take from it: a plant parameter giv
 ``--set``, a scenario start value (``x_start``), the adaptive controller's Jacobi predictor
 (``sample_delay`` = 1), an input's initial value, an event at t = 0 and one during the run.
 ecos loads it with a plain ``init`` (no parameter set named), in a subprocess with libpython
-preloaded and the venv's ``bin`` first on ``PATH`` (orchestrator.hosts, docs/non-python-hosts.md);
+preloaded and the venv's ``bin`` first on ``PATH`` (orchestrator.archives.hosts, docs/non-python-hosts.md);
 its final plant state must equal the project's Jacobi master to 1e-9 relative. ecos is a Jacobi
 master: every slave steps from the values of the previous exchange.
 """
@@ -16,9 +16,10 @@ import os
 import pytest
 
 from conftest import require_fmu
-from orchestrator import hosts, scenario as scenarios, ssp
-from orchestrator.fmi import CosimError
-from orchestrator.system import agc_system
+from orchestrator.archives import hosts, ssp
+from orchestrator.experiment import scenario as scenarios
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import agc_system
 
 PLANT_STATE = ("x", "xdot", "p_L", "z")
 SCALE = {"x": 1e-3, "xdot": 1e-3, "p_L": 1e6, "z": 1e-6}

@@ -2,7 +2,7 @@
 via ecospy): a Jacobi master, nothing set for its coupling.
 
 ecos applies a parameter set of an SSP only when one is named at ``init``; the exported ``.ssp``
-therefore carries each FMU's start values in its own copy of the FMU (orchestrator.ssp), so a
+therefore carries each FMU's start values in its own copy of the FMU (orchestrator.archives.ssp), so a
 plain ``init`` runs the exported experiment: the realistic sensors and the set-point. A
 structure built by hand with one named parameter set for both instances is the other way in.
 Both runs follow the project's Jacobi master.
@@ -17,8 +17,9 @@ from conftest import require_fmu
 ecospy = pytest.importorskip("ecospy")
 
 from fmu_plant import sensors  # noqa: E402
-from orchestrator import metrics, ssp  # noqa: E402
-from orchestrator.system import agc_system  # noqa: E402
+from orchestrator.experiment import metrics  # noqa: E402
+from orchestrator.archives import ssp
+from orchestrator.master.system import agc_system  # noqa: E402
 
 STOP, STEP, X_REF = 3.0, 1e-3, 0.5e-3
 RECORD = ("plant::x", "controller::x_d", "controller::v")

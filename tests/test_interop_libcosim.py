@@ -81,7 +81,7 @@ class Loop:
 
 def fmpy_jacobi(plant, controller, controller_start=None):
     """The same loop through the project's own master, Jacobi coupling: final plant state."""
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     system = agc_system(plant, controller, controller_start=controller_start)
     result = system.run(STOP, STEP, inputs={"controller.x_ref": X_REF}, coupling="jacobi",
@@ -119,8 +119,8 @@ def test_libcosim_loop_reaches_the_set_point(libcosim_run):
 
 
 def test_libcosim_loop_from_the_exported_ssp(libcosim_run, tmp_path):
-    ssp = pytest.importorskip("orchestrator.ssp", reason="agc-cosim export-ssp not written yet")
-    from orchestrator.system import agc_system
+    ssp = pytest.importorskip("orchestrator.archives.ssp", reason="agc-cosim export-ssp not written yet")
+    from orchestrator.master.system import agc_system
 
     name, plant, controller, final = libcosim_run
     system = agc_system(plant, controller, controller_start=JACOBI_START.get(name))
@@ -167,7 +167,8 @@ def test_libcosim_runs_the_exported_scenario(fmu_dir, tmp_path):
     during the run, ``end`` at the stop time) makes libcosim run the project's Jacobi loop."""
     from libcosimpy.CosimManipulator import CosimManipulator
 
-    from orchestrator import scenario as scenarios, ssp
+    from orchestrator.experiment import scenario as scenarios
+    from orchestrator.archives import ssp
 
     scenario = scenarios.load("load-step")
     system = agc_system_for(fmu_dir)
@@ -194,7 +195,7 @@ def test_libcosim_runs_the_exported_scenario(fmu_dir, tmp_path):
 
 
 def agc_system_for(fmu_dir):
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     return agc_system(require_fmu(fmu_dir, "AgcPlant"),
                       require_fmu(fmu_dir, "AdaptiveBacksteppingController"),
@@ -210,8 +211,9 @@ def test_realistic_loop_from_the_exported_ssp_meets_the_targets(fmu_dir, tmp_pat
     import numpy as np
 
     from fmu_plant import sensors
-    from orchestrator import metrics, ssp
-    from orchestrator.system import agc_system
+    from orchestrator.experiment import metrics
+    from orchestrator.archives import ssp
+    from orchestrator.master.system import agc_system
 
     plant = require_fmu(fmu_dir, "AgcPlant")
     controller = require_fmu(fmu_dir, "AdaptiveBacksteppingController")

@@ -1,4 +1,4 @@
-"""orchestrator.isolation: each FMU the master loads runs its own bundled modules.
+"""orchestrator.master.isolation: each FMU the master loads runs its own bundled modules.
 
 This test process has imported the source tree's model packages (pure Python); a compiled FMU
 loaded here must still run the compiled modules in its own ``resources/``, and two builds of one
@@ -11,9 +11,10 @@ import sys
 import pytest
 
 from conftest import require_fmu
-from orchestrator import build, isolation
-from orchestrator.compile_core import compiler_problem
-from orchestrator.fmi import Fmu
+from orchestrator import build
+from orchestrator.master import isolation
+from orchestrator.build.compile_core import compiler_problem
+from orchestrator.master.fmi import Fmu
 
 needs_compiler = pytest.mark.skipif(bool(compiler_problem()), reason="no compiled core here")
 

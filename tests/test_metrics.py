@@ -1,11 +1,11 @@
-"""orchestrator.metrics on constructed signals with known answers."""
+"""orchestrator.experiment.metrics on constructed signals with known answers."""
 import json
 import math
 
 import numpy as np
 import pytest
 
-from orchestrator import metrics
+from orchestrator.experiment import metrics
 
 T = np.linspace(0.0, 3.0, 3001)  # 1 ms samples
 
@@ -166,7 +166,7 @@ def test_real_loops_on_a_sine_set_point_are_not_limit_cycles(fmu_dir, controller
     """Regression (issue 13): PID and backstepping following a 0.5 Hz sine were scored
     "limit cycle: yes". A noisy measurement of the same stable PID loop is not one either."""
     from conftest import require_fmu
-    from orchestrator.system import agc_system
+    from orchestrator.master.system import agc_system
 
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), require_fmu(fmu_dir, controller))
     result = system.run(3.0, 1e-3, progress=False, input_functions={

@@ -1,13 +1,13 @@
-"""orchestrator.mill: the stand system's wiring, its couplings and the coil metrics."""
+"""orchestrator.mill.stand: the stand system's wiring, its couplings and the coil metrics."""
 import math
 
 import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import coil, mill
-from orchestrator.fmi import CosimError
-from orchestrator.results import Result
+from orchestrator.mill import coil, stand as mill
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.results import Result
 
 COIL = coil.COILS["coil-30"]
 

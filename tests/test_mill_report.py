@@ -4,7 +4,8 @@ import json
 import pytest
 
 from conftest import require_fmu
-from orchestrator import cli, coil, mill
+from orchestrator import cli
+from orchestrator.mill import coil, stand as mill
 
 
 @pytest.fixture
@@ -44,7 +45,7 @@ def test_export_ssp_needs_a_controller_or_a_stand(capsys):
 def test_run_one_mode_of_a_coil_equals_its_column_in_compare(fmu_dir, short_coil, tmp_path,
                                                               capsys):
     """``run --scenario COIL --mode MODE`` is the same run as that mode in ``compare``."""
-    from orchestrator.results import read_csv
+    from orchestrator.master.results import read_csv
 
     code = cli.main(["run", "--scenario", short_coil, "--mode", "force", "--fmus", str(fmu_dir),
                      "--output", str(tmp_path / "force.csv"), "--plot", str(tmp_path / "f.png")])

@@ -7,7 +7,7 @@ thickness-target change on the same coil without disturbances.
 import pytest
 
 from conftest import require_fmu
-from orchestrator import coil, mill
+from orchestrator.mill import coil, stand as mill
 
 COIL = coil.COILS["coil-30"]
 

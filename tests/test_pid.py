@@ -6,8 +6,8 @@ import pytest
 
 from fmu_common.variables import defaults
 from fmu_controller import pid
-from orchestrator import metrics
-from orchestrator.direct import simulate
+from orchestrator.experiment import metrics
+from orchestrator.experiment.direct import simulate
 
 P = defaults(pid.PARAMETERS)
 

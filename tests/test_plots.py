@@ -1,9 +1,9 @@
-"""orchestrator.plots: the comparison figure is written with the Agg backend."""
+"""orchestrator.experiment.plots: the comparison figure is written with the Agg backend."""
 import matplotlib
 import numpy as np
 
-from orchestrator import plots
-from orchestrator.results import Result
+from orchestrator.experiment import plots
+from orchestrator.master.results import Result
 
 
 def fake(scale):

@@ -48,7 +48,7 @@ def test_pin_does_nothing_where_there_is_no_library():
 
 
 def test_a_loaded_fmu_library_is_pinned_once(fmu_dir):
-    from orchestrator.isolation import modules_of
+    from orchestrator.master.isolation import modules_of
 
     harness = Harness(require_fmu(fmu_dir, "AgcPlant"), "pinned")
     w = modules_of(harness.unzipdir)["fmu_common.pythonfmu_workarounds"]  # the FMU's own copy

@@ -37,7 +37,7 @@ def test_readme_plant_figures_measured(fmu_dir):
     import numpy as np
 
     from conftest import require_fmu
-    from orchestrator.system import System
+    from orchestrator.master.system import System
 
     system = System()
     system.add_component("plant", require_fmu(fmu_dir, "AgcPlant"))

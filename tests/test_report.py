@@ -2,7 +2,7 @@
 
 The quick report runs through ``agc-cosim report --quick --csv-dir``; every number of its
 tables is recomputed here from the CSV of the same run (the row's labels name the CSV), with
-numpy and orchestrator.metrics, and formatted as the report formats it.
+numpy and orchestrator.experiment.metrics, and formatted as the report formats it.
 """
 from __future__ import annotations
 
@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import cli, metrics, scenario as scenarios
+from orchestrator import cli
+from orchestrator.experiment import metrics, scenario as scenarios
 from orchestrator.studies import report_cases as rc
 from orchestrator.build import CONTROLLERS, PLANT
-from orchestrator.results import read_csv
+from orchestrator.master.results import read_csv
 from orchestrator.studies.sampling import nominal_values
 
 DT = 1e-3

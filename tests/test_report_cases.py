@@ -10,11 +10,11 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator import metrics
+from orchestrator.experiment import metrics
 from orchestrator.studies import report_cases as rc
 from orchestrator.build import CONTROLLERS
-from orchestrator.cli import gain_set
-from orchestrator.fmi import CosimError
+from orchestrator.experiment.loop import gain_set
+from orchestrator.master.fmi import CosimError
 
 DT = 1e-3
 TOL = 1e-6  # |e| < 1 um: settled
@@ -260,7 +260,7 @@ def test_load_chatter_is_measured_after_the_recovery_window():
 
 # ---- running, without FMUs --------------------------------------------------------------------
 def test_execute_passes_the_case_and_the_sensors_and_reports_a_refusal(monkeypatch, tmp_path):
-    from orchestrator import cli
+    from orchestrator.experiment import loop
 
     seen = {}
 
@@ -269,7 +269,7 @@ def test_execute_passes_the_case_and_the_sensors_and_reports_a_refusal(monkeypat
                     sensors=sensors)
         raise CosimError("plant refused F_c\n[Error] details on the next line")
 
-    monkeypatch.setattr(cli, "loop_system", refuse)
+    monkeypatch.setattr(loop, "loop_system", refuse)
     nominal = {f"plant.{n}": 10.0 for names, _ in rc.GROUPS.values() for n in names}
     case = rc.Case("step-up", (("break points", 1.3),))
     out = rc.execute(rc.Config("adaptive", "paper", "jacobi", "realistic"), case, tmp_path,

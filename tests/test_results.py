@@ -1,10 +1,10 @@
-"""orchestrator.results: the recording and its CSV, which must read back as fmpy's would."""
+"""orchestrator.master.results: the recording and its CSV, which must read back as fmpy's would."""
 import numpy as np
 import pytest
 from fmpy.util import read_csv as fmpy_read_csv
 
-from orchestrator.fmi import CosimError
-from orchestrator.results import Result, read_csv
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.results import Result, read_csv
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fmu_plant import physics
-from orchestrator.fmi import CosimError
+from orchestrator.master.fmi import CosimError
 from orchestrator.studies.sampling import (DEFAULT_FACTORS, Range, default_ranges, draw, parse_range,
                                    unit_samples)
 

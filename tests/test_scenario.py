@@ -1,4 +1,4 @@
-"""orchestrator.scenario: scenarios are data files with the issue's semantics."""
+"""orchestrator.experiment.scenario: scenarios are data files with the issue's semantics."""
 import json
 import math
 import os
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import scenario
-from orchestrator.fmi import CosimError
-from orchestrator.system import agc_system
+from orchestrator.experiment import scenario
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import agc_system
 
 
 def test_the_required_scenarios_exist():

@@ -1,4 +1,4 @@
-"""orchestrator.ssp: the exported archive is valid SSP 1.0 and says what the system is."""
+"""orchestrator.archives.ssp: the exported archive is valid SSP 1.0 and says what the system is."""
 import io
 import json
 import zipfile
@@ -9,9 +9,9 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from conftest import require_fmu
-from orchestrator import ssp
-from orchestrator.fmi import CosimError
-from orchestrator.system import AGC_WIRING, agc_system
+from orchestrator.archives import ssp
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import AGC_WIRING, agc_system
 
 NS = ssp.NS
 

@@ -1,4 +1,4 @@
-"""orchestrator.stand_direct: the cylinder-stand coupling is stable and accurate in every order.
+"""orchestrator.mill.direct: the cylinder-stand coupling is stable and accurate in every order.
 
 A 5 um closing step of the PID's set-point on the graphite anode at 300 kN, with the
 coating-weight variation running; reference: the same loop exchanging every 10 us.
@@ -6,7 +6,7 @@ coating-weight variation running; reference: the same loop exchanging every 10 u
 import numpy as np
 import pytest
 
-from orchestrator import coil, mill, stand_direct
+from orchestrator.mill import coil, stand as mill, direct as stand_direct
 
 COIL = coil.COILS["coil-30"]
 SETUP = mill.setup(COIL)

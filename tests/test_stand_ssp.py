@@ -6,12 +6,13 @@ because every FMU computes its outputs when they are read there (fmu_common.core
 
 The SSP holds no timed events: the coil runs at its initial speed and thickness target. ecos
 applies parameter sets by name across components, so its copy names every component's set
-"initial" (orchestrator.ssp names them per component).
+"initial" (orchestrator.archives.ssp names them per component).
 """
 import pytest
 
 from conftest import require_fmu
-from orchestrator import coil, mill, ssp
+from orchestrator.mill import coil, stand as mill
+from orchestrator.archives import ssp
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
@@ -30,7 +31,9 @@ def archive(fmu_dir, tmp_path_factory):
     for name in mill.STAND_FMUS:
         require_fmu(fmu_dir, name)
     path = tmp_path_factory.mktemp("stand_ssp") / "stand.ssp"
-    return mill.stand_ssp(fmu_dir, COIL, "monitor", path)
+    system, starts = mill.export_setup(fmu_dir, COIL, "monitor")
+    return ssp.export_ssp(system, path, name="RollStand_monitor", stop_time=COIL["stop_time"],
+                          step_size=COIL["step_size"], inputs=starts)
 
 
 def test_the_stand_ssp_validates_and_holds_four_components(archive):

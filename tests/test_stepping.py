@@ -1,4 +1,4 @@
-"""orchestrator.stepping: the compiled stepping loop against its Python reference: the same FMI
+"""orchestrator.master.stepping: the compiled stepping loop against its Python reference: the same FMI
 calls in the same order (fake FMUs whose C entry points record every call), the same results
 bit for bit on the built FMUs (FMI 2 and FMI 3), both couplings, events and input functions;
 its errors; the choice of loop; the progress bar."""
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu, require_fmu3
-from orchestrator import stepping
-from orchestrator.fmi import HOT_CALLS, CosimError
-from orchestrator.system import System, _Plan, agc_system
+from orchestrator.master import stepping
+from orchestrator.master.fmi import HOT_CALLS, CosimError
+from orchestrator.master.system import System, _Plan, agc_system
 
 compiled = pytest.mark.skipif(stepping._stepper is None,
                               reason=f"compiled loop not built: {stepping._WHY_NOT}")
@@ -87,7 +87,7 @@ def test_loops_agree_on_fmi3(fmu3_dir, monkeypatch):
 @compiled
 def test_fmus_called_without_the_gil_give_the_same(fmu_dir, monkeypatch):
     # a non-Python FMU is called with the GIL released: the pythonfmu binary takes it back
-    from orchestrator.fmi import Fmu
+    from orchestrator.master.fmi import Fmu
 
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), require_fmu(fmu_dir, "PidController"))
     go = dict(inputs={"controller.x_ref": 0.0}, events=[(0.0, "controller.x_ref", 5e-4)])
@@ -199,7 +199,7 @@ class TracedFmu:
         assert n_values == n
         return self._get(c, vr, n, values)
 
-    # what the master uses of orchestrator.fmi.Fmu
+    # what the master uses of orchestrator.master.fmi.Fmu
     def names(self, causality, type_="Real"):
         return [n for n, v in self.variables.items() if v.causality == causality]
 

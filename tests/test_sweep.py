@@ -13,8 +13,10 @@ import pytest
 
 from conftest import require_fmu
 from orchestrator import cli
+from orchestrator.cli.loop import simulate
+from orchestrator.experiment.checks import parse_set
 from orchestrator.studies import sampling, sweep, sweep_report
-from orchestrator.results import Result
+from orchestrator.master.results import Result
 from orchestrator.studies.sweep_report import Table
 
 pytest.importorskip("distributed")
@@ -42,7 +44,7 @@ def one_by_one(fmus, values):
     args = argparse.Namespace(scenario="step-up", step=None, stop_time=STOP, gains=None,
                               coupling="gauss-seidel",
                               set=[f"{name}={value!r}" for name, value in values.items()])
-    _, result, metrics = cli.simulate(args, CONTROLLER, fmus)
+    _, result, metrics = simulate(args, CONTROLLER, fmus)
     return metrics
 
 
@@ -71,7 +73,7 @@ def test_sweep_rows_equal_the_runs_one_by_one(client, fmus, tmp_path):
     # the worst sample's command line is one the CLI parses, with the sample's exact values
     worst = summary["worst"][0]
     args = cli.make_parser().parse_args(shlex.split(worst["command"])[1:])
-    assert cli.parse_set(args.set)["plant"] == {name.split(".", 1)[1]: worst[name]
+    assert parse_set(args.set)["plant"] == {name.split(".", 1)[1]: worst[name]
                                                 for name in parameters}
     assert (tmp_path / "summary.md").is_file() and (tmp_path / "summary.json").is_file()
     paths = sweep_report.plot([dict(r, status="ok") for r in summary["worst"]],

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from orchestrator import cli
+from orchestrator.experiment.checks import parse_set
 from orchestrator.studies import sweep_report
 from orchestrator.studies.sweep_report import Progress, Table
 
@@ -120,7 +121,7 @@ def test_summary_groups_failures_by_reason_without_numbers():
     assert "refused" in refused["reason"] and "-1.0" not in refused["reason"]
     # the example's command line carries the failed sample's own values
     args = cli.make_parser().parse_args(shlex.split(refused["command"])[1:])
-    assert cli.parse_set(args.set)["plant"] == {"F_c": 2040.0, "m_c": 1800.0}
+    assert parse_set(args.set)["plant"] == {"F_c": 2040.0, "m_c": 1800.0}
 
 
 def test_summary_without_rows_or_failures():
@@ -166,7 +167,7 @@ def test_command_line_parses_back_with_the_exact_values():
     assert (args.scenario, args.controller, args.gains, args.coupling) == (
         "step-up", "adaptive", "paper", "jacobi")
     assert args.step == 1e-3 / 3 and args.stop_time == 0.7 + 0.1  # exact: repr round trip
-    sets = cli.parse_set(args.set)
+    sets = parse_set(args.set)
     # the sample's value of a varied parameter wins over (and replaces) the fixed one
     assert sets == {"plant": {"F_c": 0.1 + 0.2, "m_c": 1 / 3, "V_t": 2.0 / 7},
                     "controller": {"sample_delay": 1.0}}
@@ -180,7 +181,7 @@ def test_command_line_leaves_out_the_defaults():
         assert option not in words
     args = cli.make_parser().parse_args(words[1:])
     assert args.coupling == "gauss-seidel" and args.step is None and args.gains is None
-    assert cli.parse_set(args.set) == {"plant": {"F_c": 2500.0, "m_c": 1800.0}}
+    assert parse_set(args.set) == {"plant": {"F_c": 2500.0, "m_c": 1800.0}}
 
 
 # ---- Markdown and JSON ------------------------------------------------------------------------

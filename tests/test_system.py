@@ -1,4 +1,4 @@
-"""orchestrator.system: the master loop's coupling, timing and errors, on any FMI 2.0 CS FMUs.
+"""orchestrator.master.system: the master loop's coupling, timing and errors, on any FMI 2.0 CS FMUs.
 
 The controller here is TestPController (plain pythonfmu, tests/fixtures): v = -Kp*(x - x_ref)
 saturated, x_d = x_ref, e = x - x_ref of the sample the step started from.
@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from orchestrator import stepping
-from orchestrator.fmi import CosimError
-from orchestrator.system import AGC_WIRING, System, agc_system, check_grid
+from orchestrator.master import stepping
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import AGC_WIRING, System, agc_system, check_grid
 
 KP, X_REF, B_R, M_R = 1.0e4, 5e-4, 0.25, 1.0
 
 
 @pytest.fixture(autouse=True, params=["compiled", "python"])
 def master_loop(request, monkeypatch):
-    """Every test here on each of the master's loops (orchestrator/stepping.py)."""
+    """Every test here on each of the master's loops (orchestrator/master/stepping.py)."""
     if request.param == "compiled" and stepping._stepper is None:
         pytest.skip(f"compiled loop not built: {stepping._WHY_NOT}")
     monkeypatch.setenv(stepping.CHOICE_VARIABLE, request.param)
@@ -192,7 +192,7 @@ def test_record_a_subset(loop):
 
 
 def test_run_on_lent_instances_reset_between_runs(fmu_dir, p_controller_fmu):
-    from orchestrator.fmi import Fmu
+    from orchestrator.master.fmi import Fmu
 
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
                         controller_start={"Kp": KP})

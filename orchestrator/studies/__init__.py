@@ -1,6 +1,6 @@
 """Studies on top of the master: the control-performance report (``agc-cosim report``), the
 parameter sweeps on Dask (``agc-cosim sweep``) and the mill report (``agc-cosim mill-report``).
 
-They use the master (:mod:`orchestrator.system`), the scenarios and the metrics; nothing in the
-master imports them (the CLI loads them as plugins).
+They use the mill, the archives, the experiment layer, the build and the master; only the
+command line (:mod:`orchestrator.cli`, which registers their subcommands) imports them.
 """

@@ -1,6 +1,6 @@
 """The mill around the cylinder: ``compare --scenario coil-...`` and ``agc-cosim mill-report``.
 
-``compare_coil`` runs a coil of :data:`orchestrator.coil.COILS` in the four modes, writes one CSV
+``compare_coil`` runs a coil of :data:`orchestrator.mill.coil.COILS` in the four modes, writes one CSV
 per mode, ``metrics.md``/``metrics.json`` and a figure of thickness and porosity along the coil.
 ``mill-report`` writes ``docs/mill.md`` with those tables and figures for every coil, the
 thickness-target change, the force loop's step response and the eccentricity trap.
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -19,35 +18,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from orchestrator import build as builder, coil as coils, mill  # noqa: E402
-from orchestrator.cli import DEFAULT_FMUS, command  # noqa: E402
-from orchestrator.fmi import CosimError  # noqa: E402
+from orchestrator.mill import coil as coils, stand as mill  # noqa: E402
 
 COLUMNS = (("h_2sigma_um", "h dev. 2 sigma [um]", 3), ("h_max_um", "h dev. max [um]", 3),
            ("h_mean_um", "h mean dev. [um]", 3), ("eps_2sigma_pp", "porosity 2 sigma [pp]", 3),
            ("eps_max_pp", "porosity max dev. [pp]", 3), ("F_range_pct", "force range +- [%]", 2),
            ("F_max_dev_pct", "force max dev. [%]", 2))
-
-
-def ensure_stand_fmus(fmu_dir) -> Path:
-    """The folder with the stand's FMUs; in the default ``dist/`` they are (re)built if stale.
-
-    All are rebuilt together: FMUs loaded in one process share one interpreter and with it the
-    bundled packages, so FMUs bundling ``fmu_controller`` must come from the same sources.
-    """
-    folder = Path(fmu_dir) if fmu_dir is not None else DEFAULT_FMUS
-    stale = [n for n in mill.STAND_FMUS if builder.is_stale(n, folder)]
-    if fmu_dir is not None:
-        missing = [f"{n}.fmu" for n in mill.STAND_FMUS if not (folder / f"{n}.fmu").is_file()]
-        if missing:
-            raise CosimError(f"--fmus {folder}: {', '.join(missing)} not found (build them with: "
-                             f"agc-cosim build --out {folder})")
-        return folder
-    if stale:
-        print(f"agc-cosim: building {', '.join(mill.STAND_FMUS)} into {folder}/ ...",
-              file=sys.stderr)
-        builder.build_all(folder, names=list(mill.STAND_FMUS))
-    return folder
 
 
 def markdown(table: dict) -> str:
@@ -95,37 +71,6 @@ def compare_coil(fmu_dir, name: str, out: Path, coupling="gauss-seidel"):
     (out / "metrics.md").write_text(markdown(table))
     (out / "metrics.json").write_text(json.dumps(table, indent=2) + "\n")
     return table, runs, figure
-
-
-def compare_command(args) -> int:
-    """``agc-cosim compare --scenario coil-...``: the four modes side by side."""
-    fmu_dir = ensure_stand_fmus(args.fmus)
-    out = Path(args.output_dir or Path("results") / args.scenario)
-    table, _, figure = compare_coil(fmu_dir, args.scenario, out)
-    print(markdown(table), end="")
-    print(f"wrote {out}/: {len(table)} CSVs, {figure.name}, metrics.md, metrics.json",
-          file=sys.stderr)
-    return 0
-
-
-def run_command(args) -> int:
-    """``agc-cosim run --scenario coil-... --mode MODE``: one mode of a coil (CSV, figure,
-    metrics), the same run as its column in ``compare``."""
-    coil = coils.COILS[args.scenario]
-    mode = args.mode or "monitor"
-    if mode not in coils.MODES:
-        raise CosimError(f"--mode {mode!r} is not one of {', '.join(coils.MODES)}")
-    fmu_dir = ensure_stand_fmus(args.fmus)
-    result = mill.run_coil(fmu_dir, coil, mode, coupling=args.coupling)
-    table = {mode: mill.metrics(result, coil)}
-    if args.output:
-        print(f"wrote {result.write_csv(args.output)}", file=sys.stderr)
-    if args.plot:
-        plot_coil({mode: result}, coil, args.plot,
-                  f"{args.scenario}, {mode}: thickness, porosity and force along the coil")
-        print(f"wrote {args.plot}", file=sys.stderr)
-    print(markdown(table), end="")
-    return 0
 
 
 def force_step(fmu_dir, coil: dict, folder: Path):
@@ -213,15 +158,3 @@ def generate(fmu_dir, output: Path) -> None:
               "varies by +-2 %).", "", f"![force step](figures/{path.name})", "",
               f"_{time.perf_counter() - start:.0f} s to generate._", ""]
     output.write_text("\n".join(lines))
-
-
-@command("mill-report", "run the coils in every mode and write docs/mill.md with its figures")
-def _mill_report(args):
-    generate(ensure_stand_fmus(args.fmus), Path(args.output))
-    print(args.output)
-
-
-@_mill_report.configure
-def _(parser):
-    parser.add_argument("--output", default="docs/mill.md")
-    parser.add_argument("--fmus", type=Path, default=None)

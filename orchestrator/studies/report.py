@@ -2,13 +2,13 @@
 
 ``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
 [--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
-path of ``agc-cosim compare``: :func:`orchestrator.cli.loop_system`, the scenario files,
-:func:`orchestrator.metrics.closed_loop`) and writes the paper's numbers beside ours, the
+path of ``agc-cosim compare``: :func:`orchestrator.experiment.loop.loop_system`, the scenario files,
+:func:`orchestrator.experiment.metrics.closed_loop`) and writes the paper's numbers beside ours, the
 model-error and load-step tables, the figures and an account of what could not be reproduced.
 Every number of the Markdown comes from the runs (``--csv-dir`` keeps their trajectories).
 
 The cases, their targets and the runs are in :mod:`orchestrator.studies.report_cases`; the measures
-(chattering, limit cycle) are :mod:`orchestrator.metrics`'.
+(chattering, limit cycle) are :mod:`orchestrator.experiment.metrics`'.
 """
 from __future__ import annotations
 
@@ -24,14 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator import build as builder
-from orchestrator.cli import command, ensure_fmus, gain_set
-from orchestrator.fmi import CosimError
+from orchestrator.experiment.loop import gain_set
 from orchestrator.studies.report_figures import figures
 
 from orchestrator.studies.report_cases import (
     CHATTER_SPAN, CHATTER_WINDOW, DRIVE_STD_MAX, LC_CHANGES, LC_MIN_SAMPLES, LC_PERIODIC,
     LC_V_PP, LC_WINDOW, LOAD_PEAK,
-    LOAD_RECOVERY, MASTER_NAMES, MASTERS, MODEL_SETTLE_BY, PAPER, PEAK_MAX, SETTLE_BY,
+    LOAD_RECOVERY, MASTER_NAMES, MASTERS, PAPER, PEAK_MAX, SETTLE_BY,
     SETTLED_FROM, SINE_RMS_MAX, TOL, Case, Config, fmt_mv, fmt_s, fmt_um, passes, plan, run_all,
     yes)
 
@@ -316,7 +315,7 @@ def account(rep: Report, nominal: dict) -> list[str]:
                      f"{fmt_um(mj['peak_abs_e_m'])} um (limit cycle {yes(mj['limit_cycle'])})")
         out.append(text + ".")
     if ml is not None:
-        from orchestrator import scenario as scenarios
+        from orchestrator.experiment import scenario as scenarios
 
         (F_load,) = [e.value for e in scenarios.load("load-step").events
                      if e.variable == "plant.F_load"]
@@ -394,7 +393,7 @@ def _header(argv, wall: float, n_runs: int) -> list[str]:
             f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}): {n_runs} runs in {wall:.0f} s. Do not edit: "
             "re-run the command.", "",
-            "Every run goes through the FMUs with the project's master (orchestrator.system, "
+            "Every run goes through the FMUs with the project's master (orchestrator.master.system, "
             "the path of `agc-cosim compare`), 1 ms communication step, Gauss-Seidel coupling "
             "(controller first) unless the configuration says plant-first or jacobi, ideal "
             "sensors unless it says realistic sensors. e = x - x_d with the true x, both from "
@@ -419,7 +418,7 @@ def _method() -> list[str]:
             "the mean, not decaying (the second half swings at least half as much as the "
             f"first) and periodic (normalised autocorrelation above {LC_PERIODIC:g} at some "
             "lag, which noise does not reach); a steady offset is not a cycle "
-            "(orchestrator.metrics.limit_cycle, the score `agc-cosim run` prints too).",
+            "(orchestrator.experiment.metrics.limit_cycle, the score `agc-cosim run` prints too).",
             "- sine: RMS of e after the first second of the 2 Hz, 0.2 mm sine set-point.",
             "- masters: the project's fmpy master in Gauss-Seidel (controller, then plant), "
             "Gauss-Seidel with the plant first, and Jacobi (every FMU from the outputs at t_k, "
@@ -491,30 +490,3 @@ def generate(fmu_dir: Path, output: Path, figure_dir: Path, quick=False, csv_dir
     print(f"wrote {output} and {len(figs)} figures in {figure_dir} ({n} runs, {wall:.0f} s)",
           file=sys.stderr)
     return results
-
-
-@command("report", "run every case and write the control-performance report (docs/results.md)")
-def _report(args):
-    if args.sensors not in (None, "ideal", "realistic"):
-        raise CosimError(f"--sensors {args.sensors!r}: the report has ideal and realistic runs")
-    fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
-    argv = ["report"] + (["--quick"] if args.quick else []) + (
-        ["--sensors", args.sensors] if args.sensors else [])
-    generate(fmu_dir, args.output, args.figures, args.quick, args.csv_dir, args.jobs, argv,
-             args.sensors)
-
-
-@_report.configure
-def _(parser):
-    parser.add_argument("--fmus", type=Path, default=None,
-                        help="folder with the FMUs (default dist/, built if missing)")
-    parser.add_argument("--output", type=Path, default=Path("docs/results.md"))
-    parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
-    parser.add_argument("--quick", action="store_true", help="a small subset (tests)")
-    parser.add_argument("--sensors", default=None, metavar="SET",
-                        help="only the runs with this sensor set: ideal or realistic (default: "
-                             "both, realistic first)")
-    parser.add_argument("--csv-dir", type=Path, default=None,
-                        help="also write every run's recording as CSV here")
-    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
-                        help="worker processes (default: up to 2)")

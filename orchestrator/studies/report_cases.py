@@ -2,7 +2,7 @@
 run is measured against issue 12's targets (issue 7's for the paper's comparison), and the runs
 themselves (in worker processes).
 
-The measures are :mod:`orchestrator.metrics`' (one definition for ``run``, ``report`` and
+The measures are :mod:`orchestrator.experiment.metrics`' (one definition for ``run``, ``report`` and
 ``sweep``); the Markdown, the figures and the account are :mod:`orchestrator.studies.report`'s.
 """
 from __future__ import annotations
@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import build as builder, metrics
-from orchestrator.cli import gain_set
-from orchestrator.fmi import CosimError
+from orchestrator import build as builder
+from orchestrator.experiment import metrics
+from orchestrator.experiment.loop import gain_set
+from orchestrator.master.fmi import CosimError
 
 TOL = metrics.TOLERANCE            # |e| < 1 um: settled
 SETTLE_BY = {"step-up": 2.0, "step-down": 2.2}   # the paper's settle times (Section 4)
@@ -34,7 +35,7 @@ LOAD_PEAK, LOAD_RECOVERY = 36e-6, 0.1
 LOAD_CHATTER_AFTER = 0.5           # s after the load: chattering measured from then on
 SINE_RMS_MAX = 1e-6                # RMS |e| after the first second of the 2 Hz sine
 CHATTER_MAX = 5e-3                 # V RMS of v minus its 20 ms moving average (reported)
-# the measures themselves are orchestrator.metrics': one definition for run, report and sweep
+# the measures themselves are orchestrator.experiment.metrics': one definition for run, report and sweep
 chatter_rms, limit_cycle = metrics.chatter_rms, metrics.limit_cycle
 CHATTER_WINDOW, CHATTER_SPAN = metrics.CHATTER_WINDOW, metrics.CHATTER_SPAN
 LC_WINDOW, LC_V_PP, LC_CHANGES = metrics.LC_WINDOW, metrics.LC_V_PP, metrics.LC_CHANGES
@@ -173,13 +174,14 @@ def passes(kind: str, scenario: str, m: dict) -> bool:
 # ---- running ------------------------------------------------------------------------------
 def execute(config: Config, case: Case, fmu_dir: Path, nominal: dict, csv_dir=None) -> dict:
     """One run: ``{"metrics", "data", "names"}`` (recorded columns) or ``{"error"}``."""
-    from orchestrator import cli, scenario as scenarios
+    from orchestrator.experiment import scenario as scenarios
+    from orchestrator.experiment.loop import loop_system
 
     scenario = scenarios.load(case.scenario)
     sets = {"plant": case.plant(nominal)}
     coupling, order = MASTERS[config.coupling]
     try:
-        system = cli.loop_system(fmu_dir, config.controller, sets, config.gains, coupling,
+        system = loop_system(fmu_dir, config.controller, sets, config.gains, coupling,
                                  config.sensors)
         result = scenario.run(system, coupling=coupling, order=order, progress=False,
                               record=RECORD + EXTRA.get(config.controller, ()))

@@ -13,8 +13,8 @@ from orchestrator.studies.report_cases import SETTLE_BY
 def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
     """The paper's Figures 5 and 6 (and the load step) for the default and the paper gains,
     plus ``abs-error.png``: |e| on a log scale against the 1 um band (plots.py has none)."""
-    from orchestrator import plots, scenario as scenarios
-    from orchestrator.results import Result
+    from orchestrator.experiment import plots, scenario as scenarios
+    from orchestrator.master.results import Result
 
     folder.mkdir(parents=True, exist_ok=True)
     runs = {}
@@ -50,7 +50,7 @@ def figures(results: dict, folder: Path) -> list[tuple[str, Path]]:
 def _estimates(runs: dict, path) -> Path:
     """Dead-band estimates (break points, slopes) and the load estimate over time, with the
     plant's true values dashed, for each run of the minute of steps."""
-    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.plots set the Agg backend
+    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.experiment.plots set the Agg backend
 
     from fmu_plant import physics
 
@@ -89,9 +89,9 @@ def _estimates(runs: dict, path) -> Path:
 
 
 def _abs_error(runs, steps, path) -> Path:
-    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.plots set the Agg backend
+    import matplotlib.pyplot as plt  # noqa: F401 - orchestrator.experiment.plots set the Agg backend
 
-    from orchestrator.plots import COLOURS
+    from orchestrator.experiment.plots import COLOURS
 
     fig, axes = plt.subplots(len(steps), 1, sharex=True, figsize=(8, 3.2 * len(steps)),
                              constrained_layout=True, squeeze=False)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from orchestrator.fmi import CosimError, check_finite
+from orchestrator.master.fmi import CosimError, check_finite
 
 SAMPLINGS = ("lhs", "uniform")
 

@@ -6,7 +6,7 @@ draws the plant parameter sets up front (:mod:`orchestrator.studies.sampling`; d
 ranges), runs one co-simulation per set and writes into ``--output-dir``:
 
 * ``samples.csv`` (and ``samples.parquet`` when pyarrow is importable): one row per sample,
-  its parameters, status and failure reason, every metric of :mod:`orchestrator.metrics`,
+  its parameters, status and failure reason, every metric of :mod:`orchestrator.experiment.metrics`,
   ``limit_cycle`` and ``meets_targets``. Rows are appended as they complete (an interrupted
   sweep keeps them) and the file is rewritten in sample order at the end;
 * ``summary.json`` and ``summary.md``: percentiles of each metric, the fraction of samples that
@@ -19,8 +19,8 @@ process shares its one interpreter lock, so threads would not run in parallel), 
 each. The FMU files go to the workers once (``client.scatter``); each worker keeps its FMU
 instances in a module-level cache and resets them (fmi2Reset) between samples instead of
 loading the shared library again. A sample runs the same code as ``agc-cosim run --set``:
-:func:`orchestrator.cli.loop_system`, the scenario's start values and events, the master's
-plan and loop, :func:`orchestrator.metrics.from_result`. A failure (refused parameter, doStep
+:func:`orchestrator.experiment.loop.loop_system`, the scenario's start values and events, the master's
+plan and loop, :func:`orchestrator.experiment.metrics.from_result`. A failure (refused parameter, doStep
 error, NaN, even a dead worker) becomes a row with its reason; it never stops the sweep.
 """
 from __future__ import annotations
@@ -29,7 +29,6 @@ import hashlib
 import logging
 import os
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -39,14 +38,13 @@ import numpy as np
 
 from orchestrator import build
 from orchestrator.studies import sampling, sweep_report
-from orchestrator import scenario as scenarios
-from orchestrator.cli import _sensors_argument, command, ensure_fmus, parse_set, sensor_set
+from orchestrator.experiment import scenario as scenarios
 from orchestrator.studies.sweep_report import Progress, Table
-from orchestrator.fmi import CosimError, close_matches
+from orchestrator.master.fmi import CosimError, close_matches
 
 #: control targets: |e| below metrics.TOLERANCE (1 um) from this time on, and no limit cycle
 SETTLE_BY = 2.5
-#: (the limit cycle is orchestrator.metrics.limit_cycle, the rule of `agc-cosim report`)
+#: (the limit cycle is orchestrator.experiment.metrics.limit_cycle, the rule of `agc-cosim report`)
 TIMING_COLUMNS = ("worker", "wall_s")
 
 
@@ -54,7 +52,7 @@ TIMING_COLUMNS = ("worker", "wall_s")
 class Job:
     """What every sample shares: the scenario, the controller and the fixed start values."""
 
-    scenario: object                 # orchestrator.scenario.Scenario (pickled to the workers)
+    scenario: object                 # orchestrator.experiment.scenario.Scenario (pickled to the workers)
     controller: str                  # key of orchestrator.build.CONTROLLERS
     fmu_names: tuple                 # FMU file names, in the order of the scattered bytes
     digest: str                      # of the FMU bytes: names the workers' local copy
@@ -67,7 +65,7 @@ class Job:
 
 # ---- worker side: one process keeps its FMU files and instances ------------------------------
 _FOLDERS: dict[str, Path] = {}      # digest -> folder holding this worker's copy of the FMUs
-_INSTANCES: dict[tuple, object] = {}  # (FMU path, instance name) -> orchestrator.fmi.Fmu
+_INSTANCES: dict[tuple, object] = {}  # (FMU path, instance name) -> orchestrator.master.fmi.Fmu
 
 
 def _folder(job: Job, blobs) -> Path:
@@ -81,7 +79,7 @@ def _folder(job: Job, blobs) -> Path:
 
 
 def _instances(system) -> dict:
-    from orchestrator.fmi import Fmu
+    from orchestrator.master.fmi import Fmu
 
     if not _INSTANCES and _in_worker():  # a refused sample's FMU errors are in its row already
         logging.getLogger("fmu").setLevel(logging.CRITICAL)
@@ -139,7 +137,7 @@ def run_on(fmus: dict, system, scenario, step_size=None, stop_time=None,
 
 def sample_metrics(result, scenario) -> dict:
     """The metrics of ``agc-cosim run`` (limit cycle included) plus ``meets_targets``."""
-    from orchestrator import metrics
+    from orchestrator.experiment import metrics
 
     loads = scenario.event_times("plant.F_load")
     out = metrics.from_result(result, t_load=loads[0] if loads else None)
@@ -153,7 +151,7 @@ def run_sample(index: int, values: dict, job: Job, *blobs) -> dict:
     Runs inside a worker process (or in the caller's process with ``blobs`` the FMU bytes).
     Never raises: a failure is the row's ``status = "failed"`` and ``reason``.
     """
-    from orchestrator import cli
+    from orchestrator.experiment.loop import loop_system
 
     start = time.perf_counter()
     row = {"sample": index, **values, "status": "ok", "reason": ""}
@@ -163,7 +161,7 @@ def run_sample(index: int, values: dict, job: Job, *blobs) -> dict:
         for qualified, value in values.items():
             instance, _, variable = qualified.partition(".")
             sets.setdefault(instance, {})[variable] = value
-        system = cli.loop_system(_folder(job, blobs), job.controller, sets, job.gains)
+        system = loop_system(_folder(job, blobs), job.controller, sets, job.gains)
         fmus = _instances(system)
         result = run_on(fmus, system, job.scenario, job.step, job.stop_time, job.coupling)
         bad = [n for n, col in zip(result.names, result.data.T) if not np.all(np.isfinite(col))]
@@ -191,7 +189,6 @@ def _reason(error: Exception) -> str:
 def make_job(scenario_name: str, controller: str, fmu_dir: Path, fixed=None, gains=None,
              step=None, stop_time=None, coupling="gauss-seidel"):
     """The :class:`Job` and the FMU bytes to send to the workers."""
-    from orchestrator import scenario as scenarios
 
     if controller not in build.CONTROLLERS:
         raise CosimError(f"unknown controller {controller!r}; known: {', '.join(build.CONTROLLERS)}")
@@ -210,7 +207,7 @@ def make_job(scenario_name: str, controller: str, fmu_dir: Path, fixed=None, gai
 
 def metric_names(job: Job) -> list[str]:
     """The metric columns of a row, from :func:`sample_metrics` on a tiny synthetic run."""
-    from orchestrator.results import Result
+    from orchestrator.master.results import Result
 
     t = np.linspace(0.0, 1.0, 5)
     names = ["time", "plant.x", "controller.x_d", "controller.v"]
@@ -347,56 +344,3 @@ def campaign(scenario: str, controller: str, samples: int, *, seed: int | None =
     if interrupted:
         raise KeyboardInterrupt
     return summary
-
-
-@command("sweep", "Monte-Carlo robustness campaign: N plant parameter sets on Dask")
-def _sweep(args):
-    fmu_dir = ensure_fmus(args.fmus, [args.controller])
-    out = args.output_dir or Path("results") / f"sweep-{args.scenario}-{args.controller}"
-    fixed = parse_set(args.set)
-    sensors = args.sensors or scenarios.load(args.scenario).sensors
-    fixed["plant"] = {**sensor_set(sensors), **fixed.get("plant", {})}   # --set wins
-    try:
-        summary = campaign(args.scenario, args.controller, args.samples, seed=args.seed,
-                           vary=args.vary, method=args.sampling, fixed=fixed,
-                           gains=args.gains, fmu_dir=fmu_dir, output_dir=out,
-                           scheduler=args.scheduler, workers=args.workers, step=args.step,
-                           stop_time=args.stop_time, coupling=args.coupling,
-                           plots=not args.no_plots)
-    except KeyboardInterrupt:
-        print(f"agc-cosim: interrupted; finished samples are in {out}/", file=sys.stderr)
-        return 130
-    print(sweep_report.headline(summary))
-    tables = ["samples.csv"] + (["samples.parquet"] if (out / "samples.parquet").is_file() else [])
-    figures = summary.get("figures", [])
-    print(f"wrote {out}/: {', '.join(tables)}, summary.md, summary.json"
-          + (f", {len(figures)} figures ({', '.join(figures)})" if figures else ", no figures"),
-          file=sys.stderr)
-
-
-@_sweep.configure
-def _(parser):
-    parser.add_argument("--scenario", required=True, help="scenario name (see 'scenarios')")
-    parser.add_argument("--controller", required=True, choices=tuple(build.CONTROLLERS))
-    parser.add_argument("--samples", type=int, required=True, help="number of parameter sets")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
-    parser.add_argument("--vary", action="append", default=[], metavar="INSTANCE.NAME=LOW:HIGH",
-                        help="range of one parameter, absolute (plant.F_c=2000:3500) or as "
-                             "factors of nominal (plant.F_c=x0.7:x1.3); repeatable; default: "
-                             "the model-error ranges")
-    parser.add_argument("--sampling", choices=sampling.SAMPLINGS, default="lhs")
-    parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE",
-                        help="start value fixed for every sample (repeatable)")
-    parser.add_argument("--gains", default=None, help="gain set of the law module")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="run on this Dask scheduler (default: a local process cluster)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local cluster size (default: one process per core)")
-    parser.add_argument("--fmus", type=Path, default=None, help="folder with the FMUs")
-    parser.add_argument("--step", type=float, default=None, help="communication step, s")
-    parser.add_argument("--stop-time", type=float, default=None, help="stop time, s")
-    parser.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
-    _sensors_argument(parser)
-    parser.add_argument("--output-dir", type=Path, default=None,
-                        help="folder of the results (default results/sweep-SCENARIO-CONTROLLER/)")
-    parser.add_argument("--no-plots", action="store_true", help="skip the figures (seconds)")

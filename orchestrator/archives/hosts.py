@@ -7,7 +7,7 @@ checks the environment first and turns a crash into one line that says what is m
 
 :func:`run_ecos` runs an archive through ecos' Python binding (ecospy) in a subprocess with
 that environment and a plain ``init`` (no parameter set named), and returns the final values.
-``python -m orchestrator.hosts SSP STOP STEP SET|- NAME...`` is that subprocess.
+``python -m orchestrator.archives.hosts SSP STOP STEP SET|- NAME...`` is that subprocess.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-from orchestrator.fmi import CosimError
+from orchestrator.master.fmi import CosimError
 
 #: what ecos' native library needs from Debian (ecospy's wheel does not bundle it)
 DEBIAN_PACKAGES = ("libtbb12",)
@@ -133,7 +133,7 @@ def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = 
     problem = ecos_library_problem()
     if problem:
         raise CosimError(problem)
-    done = run_host([sys.executable, "-m", "orchestrator.hosts", ssp, repr(float(stop_time)),
+    done = run_host([sys.executable, "-m", "orchestrator.archives.hosts", ssp, repr(float(stop_time)),
                      repr(float(step_size)), parameter_set or "-", *names], f"ecos on {ssp}",
                     env, check_env=False)
     return json.loads(done.stdout.strip().splitlines()[-1])

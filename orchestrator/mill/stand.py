@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from fmu_plant import electrodes, stand as stand_physics
-from orchestrator import coil as coils
-from orchestrator.fmi import CosimError
-from orchestrator.system import System
+from orchestrator.mill import coil as coils
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import System
 
 STAND_FMUS = ("AgcPlant", "PidController", "RollStand", "GaugeController", "ForceController")
 #: the PID's reference prefilter in the stand: fast enough for the gauge loop (default 10 rad/s)
@@ -62,7 +62,7 @@ def setup(coil: dict) -> dict:
 
 
 def stand_system(fmu_dir, coil: dict, mode: str, stand_start: dict | None = None) -> System:
-    """The stand of ``coil`` in ``mode`` (a key of :data:`orchestrator.coil.MODES`)."""
+    """The stand of ``coil`` in ``mode`` (a key of :data:`orchestrator.mill.coil.MODES`)."""
     if mode not in coils.MODES:
         raise CosimError(f"unknown mode {mode!r}; known: {', '.join(coils.MODES)}")
     fmu_dir = Path(fmu_dir)
@@ -198,14 +198,10 @@ def consistent_starts(system: System, coil: dict, mode: str) -> dict:
     return {target: float(first[source][0]) for source, target in system.connections}
 
 
-def stand_ssp(fmu_dir, coil: dict, mode: str, path, coupling_note: str = "") -> Path:
-    """Export the stand of ``coil`` in ``mode`` as one SSP: every FMU, its start values and the
-    coil's initial inputs (the SSP has no timed events: the target change and the speed ramp are
-    left out, the coil runs at its initial speed and target)."""
-    from orchestrator import ssp
-
+def export_setup(fmu_dir, coil: dict, mode: str) -> tuple[System, dict]:
+    """What an SSP of the stand of ``coil`` in ``mode`` holds: the system and the start values
+    of its inputs (the consistent starts and the coil's initial inputs; the target change and
+    the speed ramp are left out: the coil runs at its initial speed and target)."""
     system = stand_system(fmu_dir, coil, mode)
     inputs, _, _ = run_inputs(coil, mode, stepped_speed=True)
-    starts = {**consistent_starts(system, coil, mode), **inputs}
-    return ssp.export_ssp(system, path, name=f"RollStand_{mode}", stop_time=coil["stop_time"],
-                          step_size=coil["step_size"], inputs=starts)
+    return system, {**consistent_starts(system, coil, mode), **inputs}

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.fmi import CosimError, close_matches
+from orchestrator.master.fmi import CosimError, close_matches
 
 
 class Result:

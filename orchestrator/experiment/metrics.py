@@ -204,7 +204,7 @@ def closed_loop(t, x, x_d, v, t_load: float | None = None, tol: float = TOLERANC
 
 def from_result(result, t_load: float | None = None, plant: str = "plant",
                 controller: str = "controller") -> dict:
-    """:func:`closed_loop` on a recorded :class:`~orchestrator.results.Result`."""
+    """:func:`closed_loop` on a recorded :class:`~orchestrator.master.results.Result`."""
     return closed_loop(result.time, result[f"{plant}.x"], result[f"{controller}.x_d"],
                        result[f"{controller}.v"], t_load)
 

@@ -1,4 +1,4 @@
-"""Scenarios as data: one small JSON file each in ``orchestrator/scenarios/`` (like OSP's).
+"""Scenarios as data: one small JSON file each in ``orchestrator/data/scenarios/`` (like OSP's).
 
 A scenario file holds::
 
@@ -24,10 +24,10 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from orchestrator.fmi import CosimError, check_finite, close_matches
-from orchestrator.system import System, check_grid, require_component, split_name
+from orchestrator.master.fmi import CosimError, check_finite, close_matches
+from orchestrator.master.system import System, check_grid, require_component, split_name
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "data" / "scenarios"
 KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors",
         "sines"}
 
@@ -159,7 +159,7 @@ class Scenario:
 
     def run(self, system: System, step_size: float | None = None,
             stop_time: float | None = None, **options):
-        """Run ``system`` through this scenario; the :class:`~orchestrator.results.Result`.
+        """Run ``system`` through this scenario; the :class:`~orchestrator.master.results.Result`.
 
         Start values already set on the system's components (``--set``) take precedence over
         the scenario's; ``step_size`` and ``stop_time`` override the scenario's.

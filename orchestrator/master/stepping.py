@@ -1,7 +1,7 @@
-"""The master's stepping loop: the compiled one (:mod:`orchestrator._stepper`) or its Python
+"""The master's stepping loop: the compiled one (:mod:`orchestrator.master._stepper`) or its Python
 reference, the same FMI calls in the same order either way.
 
-:class:`~orchestrator.system.System` resolves a run into a plan (value references, buffers,
+:class:`~orchestrator.master.system.System` resolves a run into a plan (value references, buffers,
 events) and hands it to :func:`run`. Per step ``k``: the events at ``t_k`` and the input
 functions set the scenario inputs of the components they touch (one ``SetReal`` each), then
 each component in coupling order gets its connected inputs (one ``SetReal``), does ``DoStep``
@@ -25,16 +25,16 @@ import time as _time
 
 import numpy as np
 
-from orchestrator.fmi import HOT_CALLS, CosimError, check_finite
+from orchestrator.master.fmi import HOT_CALLS, CosimError, check_finite
 
 try:
-    from orchestrator import _stepper
+    from orchestrator.master import _stepper
     _WHY_NOT = ""
 except ImportError as error:  # not built (no compiler at install, another Python): Python loop
     _stepper = None
     _WHY_NOT = f"{error}".splitlines()[0] if str(error) else type(error).__name__
 
-log = logging.getLogger("orchestrator.stepping")
+log = logging.getLogger("orchestrator.master.stepping")
 
 
 def _stale_warning() -> str:
@@ -191,7 +191,7 @@ def _python_loop(plan, units, data, jacobi, bar) -> None:
 
 
 def _compiled_loop(plan, units, data, jacobi, bar) -> None:
-    """The steps between scenario inputs in :class:`orchestrator._stepper.Stepper`; the steps
+    """The steps between scenario inputs in :class:`orchestrator.master._stepper.Stepper`; the steps
     with events or input functions one at a time, after their inputs are set from Python."""
     address = ctypes.addressof
     specs = []

@@ -1,5 +1,5 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False
-"""The master's stepping loop in C: :mod:`orchestrator.stepping` runs the steps between two
+"""The master's stepping loop in C: :mod:`orchestrator.master.stepping` runs the steps between two
 events here when this extension was built (``pip install`` compiles it when it can), else its
 Python loop, which does the same calls in the same order and is the reference that
 ``tests/test_stepping.py`` holds this one to, bit for bit.

@@ -3,7 +3,7 @@
 Two stages, so that a typo fails before anything is built:
 
 * :func:`check_static` (no FMU needed): the ``--set`` syntax, the scenario file, the step size
-  against the stop time (:func:`~orchestrator.system.check_grid`) and the scenario's event times
+  against the stop time (:func:`~orchestrator.master.system.check_grid`) and the scenario's event times
   against the stop time actually run;
 * :func:`check_against_fmus`, once the FMUs exist: every ``--set`` and scenario start value
   names a parameter or an input of its FMU (an output or a local is refused: the FMU would
@@ -12,7 +12,7 @@ Two stages, so that a typo fails before anything is built:
   :meth:`validate` the FMU runs at initialisation, e.g. ``m_c <= 0`` or ``F_s < F_c``); every
   scenario input and event names an input.
 
-Each failure is one :class:`~orchestrator.fmi.CosimError` line.
+Each failure is one :class:`~orchestrator.master.fmi.CosimError` line.
 """
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ import logging
 import math
 from pathlib import Path
 
-from orchestrator.fmi import CosimError, check_finite, close_matches, read_description
-from orchestrator.system import check_grid, split_name
+from orchestrator.master.fmi import CosimError, check_finite, close_matches, read_description
+from orchestrator.master.system import check_grid, split_name
 
 log = logging.getLogger(__name__)
 SETTABLE = ("parameter", "input")

@@ -13,7 +13,7 @@ its dead-zone output for the command it applies over ``[t_k, t_k + dt]``. The la
 
 Coupling: ``"gauss-seidel"`` (``delay=0``, the project's master: controller, then plant):
 ``v_k`` is applied over ``[t_k, t_k + dt]``. ``"jacobi"`` (``delay=1``; libcosim's and ecos'
-fixed-step algorithm, ``orchestrator.system`` with ``coupling="jacobi"``): every component steps
+fixed-step algorithm, ``orchestrator.master.system`` with ``coupling="jacobi"``): every component steps
 from the outputs at ``t_k``, so the plant applies ``v_{k-1}`` over ``[t_k, t_k + dt]`` (over the
 first step the law's output after ``reset``) and ``v_k`` one step later. ``"plant-first"``
 (Gauss-Seidel with ``order=["plant", "controller"]``): the plant steps first with the command

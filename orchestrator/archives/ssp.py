@@ -1,4 +1,4 @@
-"""Export a :class:`~orchestrator.system.System` as an SSP 1.0 archive (``.ssp``).
+"""Export a :class:`~orchestrator.master.system.System` as an SSP 1.0 archive (``.ssp``).
 
 The archive holds ``SystemStructure.ssd`` at its root and, in ``resources/``, every component's
 FMU and one parameter file ``<instance>.ssv`` per component, referenced from the component's
@@ -38,8 +38,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator.fmi import CosimError, read_description
-from orchestrator.system import System, split_name
+from orchestrator.master.fmi import CosimError, read_description
+from orchestrator.master.system import System, split_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -283,7 +283,7 @@ def export_ssp(system: System, path, name: str = "AgcLoop", stop_time: float = 3
     """Write ``system`` as the SSP archive ``path``; the path.
 
     ``inputs`` ({"controller.x_ref": value}) adds start values of inputs; ``events`` (scenario
-    :class:`~orchestrator.scenario.Event` or ``(time, "instance.input", value)``) are written
+    :class:`~orchestrator.experiment.scenario.Event` or ``(time, "instance.input", value)``) are written
     for the hosts as the module says, the OSP file at :func:`scenario_path`.
     """
     path = Path(path)
@@ -307,11 +307,11 @@ def export_ssp(system: System, path, name: str = "AgcLoop", stop_time: float = 3
 def coupling_warning(system: System, scenario, step_size: float, coupling: str,
                      stop_time: float | None = None) -> str | None:
     """A warning when the exported loop, run once in the project's master with the host's
-    ``coupling``, oscillates (:func:`orchestrator.metrics.limit_cycle`): e.g. the traditional
+    ``coupling``, oscillates (:func:`orchestrator.experiment.metrics.limit_cycle`): e.g. the traditional
     backstepping controller in a Jacobi master. Probed with ``scenario``, or the 0.5 mm
     step-up when there is none (a loop at rest shows nothing). A CosimError when the loop
     does not run at all."""
-    from orchestrator import metrics, scenario as scenarios
+    from orchestrator.experiment import metrics, scenario as scenarios
 
     probe = scenario or scenarios.load("step-up")
     try:

@@ -29,7 +29,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 
-from orchestrator.isolation import own_modules
+from orchestrator.master.isolation import own_modules
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: FMI status -> logging level of the FMU's messages
@@ -335,7 +335,7 @@ class Fmu:
         """The addresses of the hot calls (:data:`HOT_CALLS`), for the compiled stepping loop:
         ``set``, ``step``, ``get``; ``fmi3``; and ``hold_gil``: true for a pythonfmu FMU, whose
         binary takes the GIL in each call from the calling thread, so that releasing it before
-        the call is only a cost (``orchestrator/_stepper.pyx``)."""
+        the call is only a cost (``orchestrator/master/_stepper.pyx``)."""
         dll = self._slave.dll
         address = [ctypes.cast(getattr(dll, n), ctypes.c_void_p).value
                    for n in HOT_CALLS[self.api]]

@@ -242,13 +242,13 @@ def _compile_package(package: Path, todo: list[Path], build_dir: Path,
 def _compile_one(work: Path, package: str, module: str):
     """``(extension path, None)``, or ``(None, first error line)``: Cython then the C compiler,
     in a child process (distutils keeps global state; a crash costs only this module)."""
-    code = ("import sys; from orchestrator.compile_core import _build_extension; "
+    code = ("import sys; from orchestrator.build.compile_core import _build_extension; "
             "_build_extension(*sys.argv[1:])")
     temp = work / "temp" / module
     try:
         run = subprocess.run([sys.executable, "-c", code, str(work), package, module, str(temp)],
                              capture_output=True, text=True, timeout=TIMEOUT,
-                             cwd=str(Path(__file__).resolve().parent.parent))
+                             cwd=str(Path(__file__).resolve().parents[2]))
     except subprocess.TimeoutExpired:
         return None, f"timed out after {TIMEOUT} s"
     found = sorted((work / package).glob(module + sysconfig.get_config_var("EXT_SUFFIX")))
@@ -289,7 +289,7 @@ def _import_check(entry: StagedPackage) -> dict:
     """``{module: error}`` for each compiled module of ``entry`` that does not import from the
     bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
     root = str(entry.path.parent)
-    project = str(Path(__file__).resolve().parent.parent)
+    project = str(Path(__file__).resolve().parents[2])
     code = ("import importlib, json, sys\n"
             "sys.path[:0] = [sys.argv[1], sys.argv[2]]\n"
             "bad = {}\n"

@@ -32,7 +32,7 @@ and ``controller.e`` the error of the sample at ``t_k``.
 Speed: value references are resolved once; connected inputs go through one preallocated ctypes
 buffer per component (one ``fmi2SetReal`` a step), scenario inputs are set only at the steps
 where they change, and outputs are read by one ``fmi2GetReal`` straight into the preallocated
-numpy recording. The steps run in :mod:`orchestrator.stepping`: in C between events when
+numpy recording. The steps run in :mod:`orchestrator.master.stepping`: in C between events when
 its compiled loop is built (the FMUs' functions called directly, under a microsecond a step
 for the master), else in Python (a few microseconds a step); same calls, same results.
 """
@@ -45,9 +45,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
-from orchestrator import stepping
-from orchestrator.fmi import CosimError, Fmu, check_finite, close_matches, is_real
-from orchestrator.results import Result
+from orchestrator.master import stepping
+from orchestrator.master.fmi import CosimError, Fmu, check_finite, close_matches, is_real
+from orchestrator.master.results import Result
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 #: more communication steps than this in one run is a typo (1e9 steps take days), refused
