@@ -281,9 +281,9 @@ def test_export_ssp_refuses_a_loop_that_does_not_run(capsys, standin, tmp_path):
 
 
 @pytest.mark.parametrize("data, fragments", [
-    ([{"stop_time": 1.0}], ["top level must be a JSON object, not a list"]),
+    ([{"stop_time": 1.0}], ["the top level must be an object, not a list"]),
     ({"stop_time": 1.0, "events": [{"time": -1.0, "variable": "controller.x_ref",
-                                    "value": 0.0}]}, ["t = -1 s lies outside the run [0, 1] s"]),
+                                    "value": 0.0}]}, ["events[0].time = -1.0 must be >= 0"]),
     ({"stop_time": 1.0, "events": [{"time": 1.5, "variable": "controller.x_ref",
                                     "value": 0.0}]}, ["t = 1.5 s lies outside"]),
     ({"stop_time": 1.0, "events": [{"time": 0.5, "variable": "controller.x_refs",

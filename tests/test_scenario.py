@@ -1,4 +1,4 @@
-"""orchestrator.experiment.scenario: scenarios are data files with the issue's semantics."""
+"""orchestrator.experiment.scenario: scenarios are data files, checked with one line a mistake."""
 import json
 import math
 import os
@@ -48,10 +48,10 @@ def test_a_scenario_file_by_path(tmp_path):
 
 
 @pytest.mark.parametrize("data, message", [
-    ({"stop_time": 1.0, "stoptime": 2.0}, "unknown keys 'stoptime'"),
-    ({"description": "no stop time"}, "stop_time is missing"),
+    ({"stop_time": 1.0, "stoptime": 2.0}, "unknown key 'stoptime' .did you mean stop_time"),
+    ({"description": "no stop time"}, "stop_time missing"),
     ({"stop_time": 1.0, "events": [{"time": "soon", "variable": "a.b", "value": 1}]},
-     "not a number"),
+     "events.0..time must be a number, not a string"),
     ({"stop_time": 1.0, "inputs": {"x_ref": 0.0}}, "INSTANCE.VARIABLE"),
 ])
 def test_malformed_scenarios(data, message):
@@ -111,9 +111,9 @@ def check_loaded(data):
     try:
         s = scenario.Scenario.from_dict("drawn", data)
     except CosimError as error:
-        text = str(error)
-        assert "\n" not in text and (text.startswith("scenario drawn: ") or
-                                     text.startswith(("step size", "stop time"))), text
+        lines = str(error).splitlines()   # one line per mistake, each saying where
+        assert lines and all(line.startswith("scenario drawn: ") for line in lines), lines
+        assert len(set(lines)) == len(lines), lines
         return
     # what is accepted is runnable: positive step dividing the run, events inside it, finite
     n = round(s.stop_time / s.step_size)
@@ -143,7 +143,7 @@ def test_sensors_and_sines_keys():
     np.testing.assert_allclose(sine.value_at("controller.x_ref", t), [0.0, 2e-4, 0.0, -2e-4],
                                atol=1e-18)
     assert scenario.load("steps-60s").sensors == "realistic"
-    with pytest.raises(CosimError, match="sensors 'perfect' is not one of ideal, realistic"):
+    with pytest.raises(CosimError, match="sensors = 'perfect' is not one of ideal, realistic"):
         scenario.Scenario.from_dict("bad", {"stop_time": 1.0, "sensors": "perfect"})
 
 

@@ -162,12 +162,14 @@ def _(parser):
                         help="folder for the results (default results/<scenario>/)")
 
 
-@command("scenarios", "list the scenarios")
+@command("scenarios", "list the scenarios of every kind (loop, coil, ...), with what each runs")
 def _scenarios(args):
     from orchestrator.experiment import scenario as scenarios
 
-    for s in scenarios.all_scenarios():
-        print(f"{s.name:12s} {s.stop_time:g} s  {s.description}")
+    rows = scenarios.catalog()
+    width = max(len(name) for name, *_ in rows)
+    for name, kind, length, description in rows:
+        print(f"{name:{width}s}  {kind:5s} {length:>5s}  {description}")
 
 
 @command("export-ssp", "write the wired loop as an SSP 1.0 archive")

@@ -1,8 +1,12 @@
-"""Scenarios as data: one small JSON file each in ``orchestrator/data/scenarios/`` (like OSP's).
+"""Scenarios as data: one small JSON file each in ``orchestrator/data/scenarios/`` (like OSP's),
+or the user's own file, given by its path wherever a name is.
 
-A scenario file holds::
+Every scenario file names its ``kind`` (:data:`KINDS`; ``"loop"`` when it names none): a loop
+scenario drives the plant and a position controller (this module); a ``"coil"`` runs a coil
+through the roll stand (:mod:`orchestrator.mill.coil`). A loop scenario file holds::
 
-    {"description": "one line",
+    {"kind": "loop",                                          # optional
+     "description": "one line",
      "stop_time": 3.0, "step_size": 0.001,
      "start_values": {"plant": {"x_start": 0.0005}},          # per instance, before init
      "inputs": {"controller.x_ref": 0.0005},                  # input values before init
@@ -16,20 +20,51 @@ before every step (System.run's ``input_functions``), instead of events.
 Input values apply before initialisation (the controller's prefilter starts at rest on them);
 an event at ``t`` applies before the doStep that starts at ``t``, so a step at ``t = 0`` is
 ``x_ref(0-)`` = the initial input and ``x_ref(0+)`` = the event's value.
+
+The file is checked against :func:`schema` (:mod:`orchestrator.experiment.files`): every
+mistake is one line, ``scenario my-run: events[0].time = -1.0 must be >= 0``.
 """
 from __future__ import annotations
 
-import json
+import functools
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
-from orchestrator.master.fmi import CosimError, check_finite, close_matches
-from orchestrator.master.system import System, check_grid, require_component, split_name
+from orchestrator.experiment import files
+from orchestrator.master.fmi import CosimError
+from orchestrator.master.system import System, check_grid, require_component
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "data" / "scenarios"
-KEYS = {"description", "stop_time", "step_size", "start_values", "inputs", "events", "sensors",
-        "sines"}
+FOLDER = "scenarios"
+SCENARIO_DIR = files.DATA / FOLDER
+#: the kinds of scenario file and what each runs (the ``kind`` key; a loop by default)
+KINDS = {"loop": "plant + position controller", "coil": "a coil through the roll stand"}
+#: an ``"instance.variable"`` name
+NAME = {"type": "string", "pattern": r"^[^.\s]+\.\S+$",
+        "description": "of the form INSTANCE.VARIABLE"}
+
+
+@functools.lru_cache(maxsize=None)
+def schema() -> dict:
+    """The JSON Schema of a loop scenario file (module docstring)."""
+    from fmu_plant.sensors import SENSOR_SETS
+
+    number = files.number
+    return files.strict({
+        "kind": {"enum": ["loop"]},
+        "description": {"type": "string"},
+        "stop_time": number("positive", 1e9),
+        "step_size": number("positive", 1e3),
+        "start_values": {"type": "object", "additionalProperties": {
+            "type": "object", "additionalProperties": number()}},
+        "inputs": {"type": "object", "propertyNames": NAME, "additionalProperties": number()},
+        "events": {"type": "array", "items": files.strict(
+            {"time": number("nonnegative", 1e9), "variable": NAME, "value": number()},
+            required=("time", "variable", "value"))},
+        "sensors": {"enum": list(SENSOR_SETS)},
+        "sines": {"type": "array", "items": files.strict(
+            {"variable": NAME, "amplitude": number(), "frequency": number("nonnegative", 1e6)},
+            required=("variable", "amplitude", "frequency"))},
+    }, required=("stop_time",))
 
 
 @dataclass
@@ -52,81 +87,38 @@ class Scenario:
     events: list = field(default_factory=list)
     sensors: str | None = None     # a set of fmu_plant.sensors.SENSOR_SETS; None: ideal
     sines: dict = field(default_factory=dict)     # {variable: (amplitude, frequency [Hz])}
+    kind: str = "loop"
 
     @classmethod
     def from_dict(cls, name: str, data) -> "Scenario":
-        """The scenario ``name`` from its parsed JSON ``data``; a CosimError naming the first
-        problem (wrong shape, a missing or non-finite number, an event outside the run)."""
+        """The scenario ``name`` from its parsed JSON ``data``; a CosimError with one line per
+        problem (wrong shape, a missing or non-finite number, an unknown key, an event outside
+        the run, a step that does not divide it)."""
         where = f"scenario {name}"
-        if not isinstance(data, dict):
-            raise CosimError(f"{where}: the top level must be a JSON object, not "
-                             f"{_json_type(data)}")
-        unknown = set(data) - KEYS
-        if unknown:
-            raise CosimError(f"{where}: unknown keys {', '.join(sorted(map(repr, unknown)))} "
-                             f"(known: {', '.join(sorted(KEYS))})")
-        if "stop_time" not in data:
-            raise CosimError(f"{where}: stop_time is missing")
-        stop_time = check_finite(f"{where}: stop_time", data["stop_time"])
-        step_size = check_finite(f"{where}: step_size", data.get("step_size", 1e-3))
+        if isinstance(data, dict) and data.get("kind", "loop") != "loop":
+            raise CosimError(f"{where} is a {data['kind']} scenario, not a loop: "
+                             f"{_kind_hint(data['kind'])}")
+        files.check(data, schema(), where)
+        stop_time = float(data["stop_time"])
+        step_size = float(data.get("step_size", 1e-3))
+        problems = []
         try:
-            check_grid(stop_time, step_size)  # positive, and the step divides the run
+            check_grid(stop_time, step_size)  # the step divides the run
         except CosimError as error:
-            raise CosimError(f"{where}: {error}") from None
-        start_values = _mapping(data.get("start_values", {}), f"{where}: start_values")
-        for instance, values in start_values.items():
-            values = _mapping(values, f"{where}: start_values.{instance}")
-            start_values[instance] = {str(k): check_finite(f"{where}: {instance}.{k}", v)
-                                      for k, v in values.items()}
-        inputs = {str(k): check_finite(f"{where}: {k}", v) for k, v in
-                  _mapping(data.get("inputs", {}), f"{where}: inputs").items()}
-        raw_events = data.get("events", [])
-        if not isinstance(raw_events, list):
-            raise CosimError(f"{where}: events must be a list, not {_json_type(raw_events)}")
-        events = []
-        for k, e in enumerate(raw_events):
-            if not isinstance(e, dict) or set(e) != {"time", "variable", "value"}:
-                raise CosimError(f"{where}: event {k} must be an object with exactly time, "
-                                 f"variable and value; got {json.dumps(e)[:80]}")
-            time = check_finite(f"{where}: event {k} time", e["time"])
-            if not 0.0 <= time <= stop_time:
-                raise CosimError(f"{where}: event {k} at t = {time:g} s lies outside the run "
-                                 f"[0, {stop_time:g}] s")
-            events.append(Event(time, str(e["variable"]),
-                                check_finite(f"{where}: event {k} value", e["value"])))
-        for qualified in list(inputs) + [e.variable for e in events] + [
-                f"{i}.{v}" for i, values in start_values.items() for v in values]:
-            if not qualified.isprintable() or any(c.isspace() for c in qualified):
-                raise CosimError(f"{where}: {qualified!r} is not a variable name")
-            try:
-                split_name(qualified)
-            except CosimError as error:
-                raise CosimError(f"{where}: {error}") from None
-        sensors = data.get("sensors")
-        if sensors is not None:
-            from fmu_plant.sensors import SENSOR_SETS
-
-            if sensors not in SENSOR_SETS:
-                raise CosimError(f"{where}: sensors {sensors!r} is not one of "
-                                 f"{', '.join(SENSOR_SETS)}")
-        raw_sines = data.get("sines", [])
-        if not isinstance(raw_sines, list):
-            raise CosimError(f"{where}: sines must be a list, not {_json_type(raw_sines)}")
-        sines = {}
-        for k, w in enumerate(raw_sines):
-            if not isinstance(w, dict) or set(w) != {"variable", "amplitude", "frequency"}:
-                raise CosimError(f"{where}: sine {k} must be an object with exactly variable, "
-                                 f"amplitude and frequency; got {json.dumps(w)[:80]}")
-            sines[str(w["variable"])] = (check_finite(f"{where}: sine {k} amplitude",
-                                                      w["amplitude"]),
-                                         check_finite(f"{where}: sine {k} frequency",
-                                                      w["frequency"]))
-        for qualified in sines:
-            split_name(qualified)
+            problems.append(str(error))
+        events = [Event(float(e["time"]), e["variable"], float(e["value"]))
+                  for e in data.get("events", [])]
+        problems += [f"event {k} at t = {e.time:g} s lies outside the run [0, {stop_time:g}] s"
+                     for k, e in enumerate(events) if e.time > stop_time]
+        files.fail(where, problems)
         return cls(name=name, description=str(data.get("description", "")),
-                   stop_time=stop_time, step_size=step_size, start_values=start_values,
-                   inputs=inputs, events=sorted(events, key=lambda e: e.time),
-                   sensors=sensors, sines=sines)
+                   stop_time=stop_time, step_size=step_size,
+                   start_values={i: {k: float(v) for k, v in values.items()}
+                                 for i, values in data.get("start_values", {}).items()},
+                   inputs={k: float(v) for k, v in data.get("inputs", {}).items()},
+                   events=sorted(events, key=lambda e: e.time), sensors=data.get("sensors"),
+                   sines={w["variable"]: (float(w["amplitude"]), float(w["frequency"]))
+                          for w in data.get("sines", [])})
 
     def value_at(self, variable: str, t):
         """The scenario's value of ``variable`` at the times ``t`` (after the events at t)."""
@@ -176,42 +168,52 @@ class Scenario:
                           meta=meta, **options)
 
 
-def _json_type(value) -> str:
-    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
-            type(None): "null"}.get(type(value), "a number")
-
-
-def _mapping(value, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise CosimError(f"{where} must be an object, not {_json_type(value)}")
-    return dict(value)
+def _kind_hint(kind: str) -> str:
+    return (f"it runs the roll stand ({KINDS['coil']}): run it with --mode, without --controller "
+            "(or with --controller adaptive|pid for the stand's position controller)"
+            if kind == "coil" else f"one of {', '.join(KINDS)}")
 
 
 def _sine(amplitude: float, frequency: float):
     return lambda t: amplitude * math.sin(2.0 * math.pi * frequency * t)
 
 
-def scenario_names() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.json"))
+def scenario_names(kind: str | None = "loop") -> list[str]:
+    """The shipped scenarios of ``kind`` (every kind for None)."""
+    return [name for name in files.shipped(FOLDER)
+            if kind is None or kind_of(files.DATA / FOLDER / f"{name}.json") == kind]
+
+
+def kind_of(path) -> str:
+    """The ``kind`` of the scenario file at ``path`` (``"loop"`` when it names none)."""
+    data = files.read_json(path, "scenario")
+    kind = data.get("kind", "loop") if isinstance(data, dict) else "loop"
+    return kind if isinstance(kind, str) else "loop"
+
+
+def find(name_or_path):
+    """The file of the scenario ``name_or_path`` (a shipped name, or a ``.json`` path)."""
+    return files.find(name_or_path, FOLDER, "scenario")
 
 
 def load(name_or_path) -> Scenario:
-    """The scenario called ``name_or_path`` (a file of :data:`SCENARIO_DIR`) or at that path."""
-    path = Path(name_or_path)
-    if path.suffix != ".json" or not path.is_file():
-        path = SCENARIO_DIR / f"{name_or_path}.json"
-    if not path.is_file():
-        raise CosimError(f"unknown scenario {str(name_or_path)!r}"
-                         f"{close_matches(str(name_or_path), scenario_names())}; "
-                         f"known: {', '.join(scenario_names())}")
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise CosimError(f"scenario file {path}: invalid JSON ({error})") from error
-    except OSError as error:
-        raise CosimError(f"scenario file {path}: cannot read it ({error})") from error
-    return Scenario.from_dict(path.stem, data)
+    """The loop scenario called ``name_or_path`` (shipped) or at that path."""
+    path = find(name_or_path)
+    return Scenario.from_dict(path.stem, files.read_json(path, "scenario"))
+
+
+def catalog() -> list[tuple[str, str, str, str]]:
+    """``(name, kind, length, description)`` of every shipped scenario, for the listing."""
+    out = []
+    for name in files.shipped(FOLDER):
+        data = files.read_json(files.DATA / FOLDER / f"{name}.json", "scenario")
+        data = data if isinstance(data, dict) else {}
+        out.append((name, str(data.get("kind", "loop")), f"{data.get('stop_time', '?'):g} s"
+                    if isinstance(data.get("stop_time"), (int, float)) else "?",
+                    str(data.get("description", ""))))
+    return out
 
 
 def all_scenarios() -> list[Scenario]:
+    """Every shipped loop scenario."""
     return [load(name) for name in scenario_names()]
