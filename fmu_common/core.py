@@ -14,7 +14,8 @@ the version, and imports neither binding (pythonfmu, pythonfmu3):
   or (after initialisation) a fixed parameter are refused with a logged error;
 * input and parameter checks: a non-finite or out-of-range input is refused (the last good value
   is kept) and the next ``doStep`` returns Discard naming it; impossible parameters are
-  reported at ``ExitInitializationMode`` and every later ``doStep`` is refused;
+  reported at ``ExitInitializationMode`` (the earliest call that sees them all), every output
+  is then NaN and every later ``doStep`` is refused;
 * a step whose result is not finite is rolled back and refused, so state is never corrupted;
 * no Python exception ever reaches the binary (it would become Fatal and the host's next call
   can crash): each callback logs the error and returns what means "not OK";
@@ -238,6 +239,7 @@ class SlaveCore:
             if errors:
                 self._failure = "impossible parameter: " + "; ".join(errors)
                 self.log_error(self._failure)
+                self._no_outputs()
                 return
             self.initialize()
         except Exception:
@@ -338,8 +340,19 @@ class SlaveCore:
         try:
             if not self.validate():
                 self.initialize()
+            else:
+                self._no_outputs()
         except Exception:  # reported at ExitInitializationMode, which runs the same code
             pass
+
+    def _no_outputs(self) -> None:
+        """Impossible parameters: every output is NaN, not a plausible number. pythonfmu cannot
+        return an error status from ExitInitializationMode (an exception there becomes Fatal
+        and frees the instance), and its binary drops every log message, errors included, when
+        the host turned logging off; a host that reads the outputs then sees NaN instead of the
+        zeros of an FMU that never ran, and each doStep returns Discard with the reason."""
+        for spec in self.OUTPUTS:
+            setattr(self, spec.name, math.nan)
 
     def set_real(self, vrs, values):
         try:

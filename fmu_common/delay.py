@@ -30,11 +30,18 @@ class MaterialDelay:
         self.t: list[float] = []      # time of the record [s]
         self.value: list[float] = []  # the recorded value (thickness, ...)
 
-    def reset(self, s: float, t: float, value: float) -> None:
-        """Start with a strip that was ``value`` all along (rolled in steady state before t)."""
-        self.s = [s - self.distance - 1.0, s]
-        self.t = [t - 1e9, t]
-        self.value = [value, value]
+    def reset(self, s: float, t: float, value: float, speed: float = 0.0) -> None:
+        """Start with a strip that was ``value`` all along, rolled in steady state before ``t``
+        at ``speed`` [m/s]: the material ``d`` metres behind the gap was there ``d / speed``
+        before ``t``, so the delay reads ``distance / speed`` from the start. A strip at rest
+        (``speed <= 0``) has no such past: its delay reads the time since ``t``, the least it
+        can be."""
+        # three points, one of them where the gauge reads at the start: at rest the material
+        # there reads t (interpolating to a point recorded later would not)
+        offsets = (self.distance + 1.0, self.distance, 0.0)
+        self.s = [s - d for d in offsets]
+        self.t = [t - d / speed if speed > 0.0 else t for d in offsets]
+        self.value = [value] * 3
 
     def push(self, s: float, t: float, value: float) -> None:
         """Record ``value`` of the material at the gap when the strip position is ``s``.

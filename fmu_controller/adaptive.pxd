@@ -16,7 +16,8 @@ cpdef double friction_along_reference(double z, double w, p)
 @cython.locals(omega=cython.double, A_c=cython.double, m_c=cython.double, lead=cython.double,
                w=cython.double, decay=cython.double, z_b=cython.double, F_a=cython.double,
                p_a=cython.double, p_b=cython.double, k_p=cython.double, q=cython.double)
-cpdef tuple feedforward(p, r, double x_ref, double z, double dt)
+cpdef tuple feedforward(p, r, double x_ref, double z, double dt, double F_load=*,
+                        double k_load=*)
 
 cpdef double _volume(p, double x, double p_L)
 

@@ -96,6 +96,22 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    x_d''`` through a first-order filter of ``omega_L`` (20 rad/s: pressure noise 40 kPa becomes
    0.4 kN). Fed back, any bandwidth the noise allows (< 300 rad/s) slows the load recovery that
    the integral achieves (CONTROL-NOTES: 112-167 ms against 68 ms).
+7. *A known load: the roll gap.* In a stand the piston works against the roll force ``F``
+   (the stand's load cell, input ``F_load``) and the gap's stiffness ``k = dF/dx`` (the mill
+   and the strip in series, input ``k_load``, about 4e9 N/m on the graphite anode: from the
+   pass set-up). Both are 0 when unwired: a free piston, the paper's case. Along the
+   reference the load is ``F_L(t) = F_load + k (x_d(t) - x_d(t_k))``, and the pressure of
+   step 1 is ``p_d = (m_c x_d'' + F_f,d + F_L)/A_c``. Two terms of the volume balance change:
+   the compression of the oil by the load's pressure, ``V_t k dx_d / (4 beta_e A_c)`` (the oil
+   column of 9.07e9 N/m in series with the gap: each micrometre of gap needs 1 + k/9.07e9 =
+   1.44 times the free piston's flow), and the leakage at the load's pressure, ``C_t F_L/A_c``
+   (2.5 V of drive at 300 kN). The second also puts the dead-zone inverse on the branch the
+   load holds: under 300 kN the pump always delivers forward, whichever way the gap moves,
+   and a branch that followed the reference's direction alone would step the command across
+   the 0.55 V band at every reversal of the gauge loop. ``F_load`` passes the ``omega_L``
+   filter first (a load cell's 1 kN of noise at 100 Hz becomes 0.2 kN; its leakage flow 1.5 mV of
+   drive); ``k`` is a set-up value, not a measurement, so it carries no noise. Unwired, both
+   are exactly 0 and the law is the free piston's, bit for bit.
 
 The Lyapunov adaptation gains (``delta*``, ``gamma*``, ``Gamma``) act on ``z2``, ``z3``: the
 default path has none, so they are 0 and ``sigma*_hat``, ``beta_hat``, ``alpha*_hat`` and
@@ -183,7 +199,18 @@ STATES = common.PREFILTER_STATES + (
     Var("win_v_sum", "V", 0.0, "Sum of the applied commands over the learning window"),
     Var("win_branch", "1", 0.0, "Branch of every command of the window: 1 right, -1 left, "
         "0 mixed"),
+    Var("F_load_f", "N", 0.0, "The measured load F_load through the omega_L filter (step 7)"),
 )
+
+#: Inputs beyond the contract's four (0 when unwired: a free piston, as in the paper).
+EXTRA_INPUTS = (
+    Var("F_load", "N", 0.0, "Measured load force on the piston, opposing extension (the roll-"
+        "force load cell): its pressure and leakage enter the feedforward; 0: a free piston"),
+    Var("k_load", "N/m", 0.0, "Stiffness dF/dx of the load the piston moves against (the mill "
+        "and strip in series, from the pass set-up): its pressure along the reference enters "
+        "the feedforward; 0: a free piston"),
+)
+EXTRA_INPUT_LIMITS = {"F_load": 1e9, "k_load": 1e12}
 
 OUTPUTS = (
     Var("z_hat", "m", 0.0, "Estimate of the LuGre bristle deflection z (state_feedback = 0: "
@@ -270,6 +297,7 @@ def reset(s, p, x_ref, x, xdot, p_L) -> None:
     s.theta3_hat, s.theta4_hat = p["m_l"], p["m_l"] * p["b_l"]
     s.x_last, s.xdot_last, s.p_L_last, s.v_last, s.dt_last = x, xdot, p_L, 0.0, 0.0
     s.F_f_hat_last = friction_estimate(s, xdot, p)[0]
+    s.F_load_f = getattr(s, "F_load", 0.0)
     s.v_i = 0.0
     _restart_window(s, p, x, p_L)
     s.v = 0.0
@@ -304,11 +332,12 @@ def friction_along_reference(z, w, p):
             + p["sigma2"] * w)
 
 
-def feedforward(p, r, x_ref, z, dt):
+def feedforward(p, r, x_ref, z, dt, F_load=0.0, k_load=0.0):
     """``(u_ff [V], z at t_b, F_f,d at t_a [N])`` on ``[t_a, t_b]``, ``t_a = t + d dt``.
 
     ``r`` is the prefilter state at ``t`` (with ``x_ref`` held), ``z`` the reference bristle
-    state at ``t_a``: the exact ZOH volume balance of step 1 of the module docstring.
+    state at ``t_a``: the exact ZOH volume balance of step 1 of the module docstring, with the
+    load along the reference ``F_load + k_load (x_d - x_d(t))`` in the pressure (step 7).
     """
     omega, A_c, m_c = p["ref_omega"], p["A_c"], p["m_c"]
     lead = p["sample_delay"] * dt
@@ -319,8 +348,9 @@ def feedforward(p, r, x_ref, z, dt):
     z_b = z * c_exp(-decay) + (w * dt * -c_expm1(-decay) / decay if decay > 1e-12
                                   else w * dt)
     F_a = friction_along_reference(z, r_a[1], p)
-    p_a = (m_c * r_a[2] + F_a) / A_c
-    p_b = (m_c * r_b[2] + friction_along_reference(z_b, r_b[1], p)) / A_c
+    p_a = (m_c * r_a[2] + F_a + F_load + k_load * (r_a[0] - r[0])) / A_c
+    p_b = (m_c * r_b[2] + friction_along_reference(z_b, r_b[1], p) + F_load
+           + k_load * (r_b[0] - r[0])) / A_c
     k_p = 4.0 * p["beta_e"] / p["V_t"]
     q = (A_c * (r_b[0] - r_a[0]) + (p_b - p_a) / k_p) / dt + p["C_t"] * 0.5 * (p_a + p_b)
     return q / (p["D_p"] * p["K_m"]), z_b, F_a
@@ -375,7 +405,13 @@ def _update_reference_model(s, p, x_ref, x, p_L, dt):
     r = prefilter.load(s)
     if s.dt_last > 0.0:
         _learn(s, p, x, p_L, s.dt_last)
-    u_ff, z_next, F_f = feedforward(p, r, x_ref, s.z_hat, dt)
+    F_load = getattr(s, "F_load", 0.0)   # the extra inputs: absent in a bare container
+    if p["omega_L"] > 0.0:  # the load cell, smoothed (step 7)
+        s.F_load_f += -c_expm1(-p["omega_L"] * dt) * (F_load - s.F_load_f)
+    else:
+        s.F_load_f = F_load
+    u_ff, z_next, F_f = feedforward(p, r, x_ref, s.z_hat, dt, s.F_load_f,
+                                    getattr(s, "k_load", 0.0))
     eps = r[0] - x
     u_d = u_ff + p["Kp"] * eps + s.v_i
     phi_r = 0.5 * (1.0 + c_tanh(u_ff / p["e0"]))
@@ -387,7 +423,7 @@ def _update_reference_model(s, p, x_ref, x, p_L, dt):
     if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
         s.v_i += p["Ki"] * eps * dt
     if p["omega_L"] > 0.0:
-        F_meas = p["A_c"] * p_L - F_f - p["m_c"] * r[2]
+        F_meas = p["A_c"] * p_L - F_f - p["m_c"] * r[2]  # the load estimate, for the record
         s.F_load_hat += -c_expm1(-p["omega_L"] * dt) * (F_meas - s.F_load_hat)
     s.u_ff, s.z_hat, s.e = u_ff, z_next, -eps
     s.x_last, s.p_L_last, s.dt_last = x, p_L, dt

@@ -9,7 +9,8 @@ A controller FMU script only names its law::
         LAW = pid
 
 The law module (``pid``, ``backstepping``, ``adaptive``) provides ``PARAMETERS``, ``STATES``,
-``OUTPUTS``, ``GAIN_SETS``, ``validate(p)``, ``reset(s, p, x_ref, x, xdot, p_L)`` and
+``OUTPUTS``, ``GAIN_SETS``, optionally ``EXTRA_INPUTS`` (inputs beyond the contract's four,
+read from the slave by the law) and their ``EXTRA_INPUT_LIMITS``, ``validate(p)``, ``reset(s, p, x_ref, x, xdot, p_L)`` and
 ``update(s, p, x_ref, x, xdot, p_L, dt)``; its states and outputs live as attributes of the slave
 itself, registered as FMI locals and outputs, so ``getFMUstate`` captures every one of them and
 a non-finite result is rolled back by :class:`GuardedSlave` (the last good ``v`` stays).
@@ -39,7 +40,9 @@ class ControllerSlave(GuardedSlave):
         # __init_subclass__: GuardedSlave's one must see the script's class statement as its
         # caller (pythonfmu workaround, fmu_common.pythonfmu_workarounds).
         self.PARAMETERS = tuple(law.PARAMETERS)
-        self.INPUTS = common.inputs(getattr(law, "INPUT_NOTES", None))
+        self.INPUTS = (common.inputs(getattr(law, "INPUT_NOTES", None))
+                       + tuple(getattr(law, "EXTRA_INPUTS", ())))
+        self.INPUT_LIMITS = {**common.INPUT_LIMITS, **getattr(law, "EXTRA_INPUT_LIMITS", {})}
         self.OUTPUTS = common.OUTPUTS + tuple(law.OUTPUTS)
         self.LOCALS = tuple(law.STATES)
         super().__init__(**kwargs)

@@ -26,12 +26,21 @@ Law, sampled every ``dt`` with the command held (zero-order hold)::
     v_i  <- v_i + Ki_F eps_F dt   (conditional integration, as the position PID)
 
 ``F_d`` is ``F_ref`` through the critically damped prefilter ``omega^2/(s + omega)^2``
-(``ref_omega_F``), stepped exactly. Gains: ``Kp_F = 2e-5 V/N`` puts the crossover at
-``Kp_F G`` = 45 1/s, like the position PID's 67 1/s well below the 2.5 krad/s mode of piston,
-oil column and strip (the same sampled-loop limit as :mod:`fmu_controller.pid`); ``Ki_F = 4e-4
-V/(N.s)`` puts the PI zero at 20 rad/s, near the leakage pole it replaces. The integral takes up
-the rest of the leakage and dead band the feedforward misses. ``k_eff`` varies with the material
-(about 2-3e9 N/m over the two electrode sets): the loop keeps its margins over that range.
+(``ref_omega_F``), stepped exactly. Gains: the PI zero ``Ki_F/Kp_F`` = 20 rad/s sits on the
+leakage pole it replaces, so the loop is an integrator ``Kp_F G / s`` with its crossover at
+``Kp_F G``. What sets that crossover is the load cell, not the hydraulics (the sampled loop
+would take up to about 50 1/s below the 2.5 krad/s mode of piston, oil column and strip, as
+:mod:`fmu_controller.pid` derives): the loop passes the cell's noise below its crossover, so
+the true force follows the part of it below the crossover, while the disturbance it rejects, the coating weight through the line load, lies below 3 rad/s (a wavelength of 1 m
+at 30 m/min). ``Kp_F = 5e-6 V/N`` puts the crossover at 11 1/s: against a realistic load cell
+(1 kN of noise, 0.1 % of a 1 MN range, at 100 Hz: 0.7 % of the 150 kN of the NMC cathode) the
+true force stays within 0.31 % on coil-nmc (at 45 1/s: 0.57 %), and without noise within
+0.12 % of the set-up force over the coating-weight variation; ``Ki_F = 1e-4 V/(N.s)``. The
+integral takes up the rest of the leakage and dead band the feedforward misses. The set-point
+prefilter ``ref_omega_F = 10 rad/s`` asks no more than that loop follows (at 20 rad/s a +5 %
+step overshot by 5.6 % on the derivation's model, ``tests/test_force.py``). ``k_eff``
+varies with the material (about 2-3e9 N/m over the two electrode sets): the loop keeps its
+margins over that range.
 
 Force from the pressure (``force_source = 1``) includes the seal friction (about 2.5 kN, 0.8 %
 of 300 kN, and its sign flips with the motion); the load cell does not: the load cell is the
@@ -44,10 +53,10 @@ import math
 from fmu_common.variables import Var
 
 GAINS = (
-    Var("Kp_F", "V/N", 2.0e-5, "Proportional gain on F_d - F", "positive"),
-    Var("Ki_F", "V/(N.s)", 4.0e-4, "Integral gain on F_d - F (conditional integration)",
+    Var("Kp_F", "V/N", 5.0e-6, "Proportional gain on F_d - F", "positive"),
+    Var("Ki_F", "V/(N.s)", 1.0e-4, "Integral gain on F_d - F (conditional integration)",
         "nonnegative"),
-    Var("ref_omega_F", "rad/s", 20.0, "Bandwidth of the critically damped set-point prefilter",
+    Var("ref_omega_F", "rad/s", 10.0, "Bandwidth of the critically damped set-point prefilter",
         "positive"),
 )
 PARAMETERS = GAINS + (

@@ -1,7 +1,9 @@
 """RollStand.fmu: the roll stand with a coated electrode foil in the gap (FMI 2.0 CS slave).
 
 Registration only: the equations are in :mod:`fmu_plant.stand`, the gauge's transport delay in
-:mod:`fmu_common.delay`, the FMI state machine and checks in :mod:`fmu_common.slave`.
+:mod:`fmu_common.delay`, the thickness gauge's and the load cell's measurement model in
+:mod:`fmu_plant.mill_sensors` (ideal by default: ``h_gauge_m == h_gauge``, ``F_m == F``), the
+FMI state machine and checks in :mod:`fmu_common.slave`.
 
 Wiring to the cylinder (AgcPlant): ``plant.x -> stand.x``, ``stand.F -> plant.F_load``,
 ``stand.k_F -> plant.k_load``, ``stand.x_F -> plant.x_load``: the plant follows the force
@@ -9,7 +11,7 @@ linearised about the position it was solved at inside its step, so the stiff str
 """
 from fmu_common.delay_slave import DelaySlave as Fmi2Slave  # the binary looks for "(Fmi2Slave):"
 from fmu_common.variables import Var
-from fmu_plant import stand
+from fmu_plant import mill_sensors, stand
 
 
 class RollStand(Fmi2Slave):
@@ -19,7 +21,8 @@ class RollStand(Fmi2Slave):
                    "compacted by the line load (Meyer et al. 2017), force solved at every "
                    "communication point, thickness gauge downstream, coating-weight and "
                    "backup-roll eccentricity disturbances")
-    PARAMETERS = stand.PARAMETERS
+    PARAMETERS = stand.PARAMETERS + mill_sensors.PARAMETERS
+    LOCALS = mill_sensors.STATES
     INPUTS = (
         Var("x", "m", 0.0, "AGC piston displacement (extension closes the gap)"),
         Var("v_strip", "m/s", 0.5, "Strip speed through the gap (>= 0; a negative value is "
@@ -44,17 +47,19 @@ class RollStand(Fmi2Slave):
         Var("q", "N/m", 0.0, "Line load F/width"),
         Var("ecc", "m", 0.0, "Backup-roll eccentricity at the gap (gap opening)"),
         Var("s_strip", "m", 0.0, "Strip length that has passed the gap"),
-    )
+    ) + mill_sensors.OUTPUTS
 
     def validate(self):
-        return stand.validate_parameters(self.parameter_values())
+        values = self.parameter_values()
+        return stand.validate_parameters(values) or mill_sensors.validate(values)
 
     def initialize(self):
         self.prepare()
         self.s_strip = self.s_start
         self._publish(0.0)
-        self.delay.reset(self.s_strip, self.time, self.h)
-        self.h_gauge, self.tau_gauge = self.h, 0.0
+        self.delay.reset(self.s_strip, self.time, self.h, self.v_strip)
+        self.h_gauge, self.tau_gauge = self.h, self.delay.delay(self.s_strip, self.time)
+        mill_sensors.reset(self, self.params, self.h_gauge, self.F)
 
     def prepare(self):
         self.params = self.parameter_values()
@@ -81,3 +86,4 @@ class RollStand(Fmi2Slave):
             self.delay.push(self.s_strip, end, self.h)
             self.h_gauge = self.delay.read(self.s_strip)
             self.tau_gauge = self.delay.delay(self.s_strip, end)
+            mill_sensors.measure(self, self.params, self.h_gauge, self.F, step_size)

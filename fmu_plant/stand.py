@@ -63,9 +63,13 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.floats import bind_c_math
 from fmu_common.variables import Var, check_parameters, defaults
 
-#: Stand parameters (defaults: the graphite anode of :mod:`fmu_plant.electrodes`).
+# c_exp, c_sin: C's in the compiled core (stand.pxd), math's here (the same bits)
+bind_c_math(globals())
+
+#: Stand parameters (defaults: the graphite anode of ``orchestrator/data/electrodes``).
 PARAMETERS = (
     Var("t_foil", "m", 10e-6, "Current-collector foil thickness", "positive"),
     Var("coating_thickness", "m", 80e-6, "Entry thickness of one coating layer", "positive"),
@@ -114,6 +118,9 @@ def validate_parameters(p) -> list[str]:
         errors.append(f"sides = {p['sides']!r} must be 1 or 2")
     if not p["springback"] < 1.0:
         errors.append(f"springback = {p['springback']!r} must be < 1")
+    if not p["cw_amplitude"] < 1.0:  # |w| <= 1: the coating weight would reach zero or below
+        errors.append(f"cw_amplitude = {p['cw_amplitude']!r} must be < 1: the entry coating "
+                      "weight (1 + cw_amplitude w(s)) times nominal, |w| <= 1, must stay > 0")
     return errors
 
 
@@ -134,7 +141,7 @@ def entry_thickness(s_c, p) -> float:
 
 def material_thickness(F, s_c, p):
     """``(h_mat, dh_mat/dF)`` of the strip compacted by the roll force ``F >= 0``."""
-    decay = math.exp(-F / (p["gamma_c"] * p["width"]))
+    decay = c_exp(-F / (p["gamma_c"] * p["width"]))  # F >= 0: no overflow
     excess = (p["eps_0"] - p["eps_min"]) * decay
     solid_fraction = 1.0 - p["eps_min"] - excess
     coat = p["sides"] * s_c / solid_fraction
@@ -210,7 +217,7 @@ def exit_state(F, h_gap, s_c, p):
 
 def eccentricity(s, p) -> float:
     """Gap opening by the backup roll at strip position ``s``: ``A sin(2 s / D + phase)`` [m]."""
-    return p["ecc_amplitude"] * math.sin(2.0 * s / p["roll_diameter"] + p["ecc_phase"])
+    return p["ecc_amplitude"] * c_sin(2.0 * s / p["roll_diameter"] + p["ecc_phase"])
 
 
 def coating_profile(p) -> tuple:
@@ -228,7 +235,9 @@ def coating_profile(p) -> tuple:
 
 def solid_at(s, p, profile) -> float:
     """Solid thickness of one coating at strip position ``s`` [m] (entry coating weight)."""
-    w = sum(weight * math.sin(k * s + phase) for k, phase, weight in profile)
+    w = 0.0  # summed left to right, as sum() does
+    for k, phase, weight in profile:
+        w += weight * c_sin(k * s + phase)
     return solid_thickness(p) * (1.0 + p["cw_amplitude"] * w)
 
 
@@ -271,6 +280,18 @@ def setup_point(h_target, p):
     _, slope = material_thickness(F, s_c, p)
     k_F = 1.0 / (1.0 / p["M"] - slope)
     return p["gap_offset"] - S, F, slope * k_F
+
+
+def target_problem(h_target, p) -> str | None:
+    """Why the nominal strip cannot be rolled to ``h_target`` (None when it can): thinner than
+    the strip at infinite line load, or thicker than the entry strip."""
+    H, thinnest = entry_thickness(solid_thickness(p), p), t_min(p)
+    if not h_target > thinnest:
+        return (f"thinner than the strip at infinite line load, {thinnest * 1e6:.4g} um "
+                f"(eps_min = {p['eps_min']:g})")
+    if not h_target <= H:
+        return f"thicker than the entry strip, {H * 1e6:.4g} um (no contact, no rolling)"
+    return None
 
 
 def t_min(p) -> float:

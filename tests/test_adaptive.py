@@ -129,6 +129,42 @@ def test_feedforward_is_the_exact_volume_over_the_interval_the_command_acts_on(d
     assert u_ff * P["D_p"] * P["K_m"] * dt == pytest.approx(volume, rel=1e-5)
 
 
+def test_a_known_load_adds_its_leakage_and_the_oils_compression_for_its_stiffness():
+    """Step 7: under F_load the feedforward delivers the leakage at its pressure, and for each
+    metre of reference against k_load the oil's compression V_t k dx / (4 beta_e A_c), on top
+    of the free piston's flow; unwired (both 0) it is the free piston's, bit for bit."""
+    p = dict(P, sample_delay=0.0)
+    dt, omega, step = 1e-3, P["ref_omega"], 5e-4
+    r = prefilter.step(prefilter.at_rest(0.0), step, omega, 0.1)
+    free, _, _ = adaptive.feedforward(p, r, step, 0.0, dt)
+    assert adaptive.feedforward(p, r, step, 0.0, dt, 0.0, 0.0)[0] == free
+    F, k = 3e5, 3.8e9
+    loaded, _, _ = adaptive.feedforward(p, r, step, 0.0, dt, F, 0.0)
+    leak = P["C_t"] * F / P["A_c"] / (P["D_p"] * P["K_m"])            # 2.5 V at 300 kN
+    assert loaded - free == pytest.approx(leak, rel=1e-9)
+    stiff, _, _ = adaptive.feedforward(p, r, step, 0.0, dt, F, k)
+    r_b = prefilter.step(r, step, omega, dt)
+    dx = r_b[0] - r[0]
+    compression = P["V_t"] * k * dx / (4 * P["beta_e"] * P["A_c"] * dt)
+    leak_along = P["C_t"] * 0.5 * k * dx / P["A_c"]
+    assert (stiff - loaded) * P["D_p"] * P["K_m"] == pytest.approx(compression + leak_along,
+                                                                   rel=1e-6)
+
+
+def test_the_load_puts_the_inverse_on_the_branch_the_pressure_holds():
+    """Under 300 kN the pump delivers forward whichever way the gap moves: with the load cell
+    on F_load a reference moving down keeps the right branch (the free piston's law took the
+    left one, a step of the command across the 0.55 V band)."""
+    s, loaded = fresh(), fresh()
+    loaded.F_load = 3e5
+    adaptive.reset(loaded, P, 0.0, 0.0, 0.0, 3e5 / P["A_c"])
+    for _ in range(100):       # 0.1 s into a 0.5 mm step down, tracked exactly
+        adaptive.update(s, P, -5e-4, s.x_d, 0.0, 0.0, 1e-3)
+        adaptive.update(loaded, P, -5e-4, loaded.x_d, 0.0, 3e5 / P["A_c"], 1e-3)
+    assert s.u_ff < -0.1 and s.v < P["b_l"]
+    assert loaded.u_ff > 2.0 and loaded.v > P["b_r"] + 2.0
+
+
 def test_inverse_stays_on_the_feedforward_branch_under_noise():
     """Moving up (u_ff > 0), a feedback that asks for less flow than the feedforward never
     flips the inverse across the band: v stays near the right break point, not at b_l."""

@@ -52,7 +52,8 @@ def test_variables_are_the_contract_and_the_law(controller):
     law = law_of(name)
     md = read_model_description(str(path))
     by_name = {v.name: v for v in md.modelVariables}
-    for spec, causality in ([(s, "input") for s in common.INPUTS]
+    extra = tuple(getattr(law, "EXTRA_INPUTS", ()))   # beyond the contract: 0 unwired
+    for spec, causality in ([(s, "input") for s in common.INPUTS + extra]
                             + [(s, "output") for s in common.OUTPUTS + tuple(law.OUTPUTS)]
                             + [(s, "parameter") for s in law.PARAMETERS]
                             + [(s, "local") for s in law.STATES]):
@@ -201,7 +202,7 @@ def test_impossible_parameters_are_refused_naming_the_variable(controller, opene
         assert h.step(DT) != 0 and h.step(DT) != 0, (param, value)
         assert any(f"{param} = " in text and "impossible parameter" in text
                    for text in h.errors()), (param, value, h.errors())
-        assert h.get("v") == 0.0
+        assert h.get("v") != h.get("v")   # NaN: a command no one should apply
 
 
 class _NanLaw(ModuleType):

@@ -18,7 +18,8 @@ def started(cls, **params):
 def test_variables_come_from_the_law_and_the_contract():
     slave = AdaptiveBacksteppingController(instance_name="test")
     registered = {var.name: var.causality.name for var in slave.vars.values()}
-    for specs, causality in ((adaptive.PARAMETERS, "parameter"), (common.INPUTS, "input"),
+    for specs, causality in ((adaptive.PARAMETERS, "parameter"),
+                             (common.INPUTS + adaptive.EXTRA_INPUTS, "input"),
                              (common.OUTPUTS + adaptive.OUTPUTS, "output"),
                              (adaptive.STATES, "local")):
         for spec in specs:

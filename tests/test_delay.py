@@ -47,4 +47,4 @@ def test_a_stopped_strip_replaces_the_last_record():
     d.reset(0.0, 0.0, 1.0)
     d.push(0.1, 1.0, 2.0)
     d.push(0.1, 2.0, 3.0)
-    assert d.s[-1] == 0.1 and d.value[-1] == 3.0 and len(d.s) == 3
+    assert d.s[-1] == 0.1 and d.value[-1] == 3.0 and len(d.s) == 4   # three from reset

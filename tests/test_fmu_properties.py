@@ -126,7 +126,8 @@ def run_session(h, start_values, calls):
                 h.time = time_before
                 assert same(every_value(h), before), "setFMUstate did not restore the state"
             if kind == "round trip":
-                assert checked_step(h, argument, before) == (status, after)
+                again, repeated = checked_step(h, argument, before)
+                assert again == status and same(repeated, after)
         finally:
             h.fmu.freeFMUstate(state)
 

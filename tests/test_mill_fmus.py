@@ -4,11 +4,13 @@ Contract (validates with no problem), the stand's outputs against its physics, t
 through the FMU, the state round trip (get/set and serialised, bit for bit, the delay buffer
 included) and bad parameters refused at initialisation with their names.
 """
+import math
+
 import pytest
 from fmpy.validation import validate_fmu
 
 from conftest import require_fmu
-from fmu_plant import stand
+from fmu_plant import mill_sensors, stand
 
 NEW = ("RollStand", "GaugeController", "ForceController")
 X0 = 1.0007334e-3  # set-up position of the default graphite anode for 124 um
@@ -53,7 +55,8 @@ def test_stand_outputs_follow_the_physics_and_the_gauge_lags_by_the_distance(pat
 
 
 @pytest.mark.parametrize("name, start, inputs", [
-    ("RollStand", {"cw_amplitude": 0.02, "ecc_amplitude": 1e-6, "gauge_distance": 0.05},
+    ("RollStand", {"cw_amplitude": 0.02, "ecc_amplitude": 1e-6, "gauge_distance": 0.05,
+                   **mill_sensors.SENSOR_SETS["realistic"]},
      lambda k: {"x": X0 + 1e-7 * (k % 9)}),
     ("GaugeController", {"gauge_distance_model": 0.05},
      lambda k: {"F_m": 3e5 + 100 * (k % 5), "x": X0, "h_gauge": 124e-6 + 1e-8 * (k % 3),
@@ -86,11 +89,40 @@ def test_state_round_trip_is_bit_exact(paths, opened, name, start, inputs):
 
 @pytest.mark.parametrize("name, value, word", [
     ("eps_0", 1.2, "eps_0"), ("eps_0", -0.1, "eps_0"), ("eps_min", 0.6, "eps_min"),
-    ("M", 0.0, "M"), ("M", -5e9, "M"), ("width", -0.3, "width")])
+    ("M", 0.0, "M"), ("M", -5e9, "M"), ("width", -0.3, "width"), ("cw_amplitude", 1.0,
+                                                                 "cw_amplitude"),
+    ("gauge_noise", -1e-7, "gauge_noise"), ("mill_sensor_seed", 0.5, "mill_sensor_seed")])
 def test_bad_stand_parameters_are_refused_with_their_name(paths, opened, name, value, word):
     h = opened(paths["RollStand"], {name: value})
-    assert h.step(1e-3) != 0
+    # refused at ExitInitializationMode, the first call that sees them all: logged there, and
+    # every output NaN from then on, so a host that reads them sees no plausible numbers
     assert any(f"{word} = " in e for e in h.errors())
+    assert all(math.isnan(v) for v in h.get("F", "h", "h_gauge_m", "F_m"))
+    assert h.step(1e-3) != 0
+
+
+def test_fmpy_sees_nan_not_zeros_for_impossible_parameters(paths):
+    """fmpy's simulate_fmu turns the FMU's logging off (pythonfmu then drops even its errors):
+    the rows it returns must not look like a stand that ran."""
+    from fmpy import simulate_fmu
+
+    rows = simulate_fmu(str(paths["RollStand"]), start_values={"eps_0": 1.2}, stop_time=0.01,
+                        step_size=1e-3, output=["F", "h"])
+    assert len(rows) >= 1 and all(math.isnan(v) for v in rows[0].tolist()[1:])
+
+
+def test_the_gauge_delay_is_the_threaded_strips_from_the_start(paths, opened):
+    """Before any strip rolled since the start reaches the gauge, it reads the strip threaded in
+    at the initial speed: the delay is gauge_distance / v_strip, not a placeholder."""
+    h = opened(paths["RollStand"], {"gauge_distance": 1.0, "x": X0, "v_strip": 0.5})
+    assert h.get("tau_gauge") == pytest.approx(2.0, rel=1e-12)
+    for _ in range(100):
+        assert h.step(1e-3) == 0
+    assert h.get("tau_gauge") == pytest.approx(2.0, rel=1e-9)
+    still = opened(paths["RollStand"], {"gauge_distance": 1.0, "x": X0, "v_strip": 0.0})
+    for _ in range(10):
+        assert still.step(1e-3) == 0
+    assert still.get("tau_gauge") == pytest.approx(0.01, rel=1e-9)  # at rest: the time since t0
 
 
 @pytest.mark.parametrize("name, start, word", [

@@ -1,54 +1,115 @@
-"""The issue's targets on the coil coil-30, measured through the FMUs in the project's master.
+"""The mill's targets on coil-30 and coil-nmc through the FMUs in the project's master, with
+realistic plant and mill sensors (the worst of three noise seeds where the noise matters).
 
-Prints the figures of every mode (the README and docs/mill.md quote them from here):
-exit-thickness deviation 2 sigma and max, porosity deviation, roll-force range, and the
-thickness-target change on the same coil without disturbances.
+Prints every figure it asserts (the README and docs/mill.md quote them from here or from the
+report that runs the same cases): the monitor AGC's thickness 2 sigma against position-only,
+the adaptive position controller against the PID in each fixed-gap mode, fixed force with the
+load cell's noise, the thickness-target change.
 """
 import pytest
 
 from conftest import require_fmu
-from orchestrator.mill import coil, stand as mill
+from orchestrator.mill import coil as coils, stand as mill
+from orchestrator.studies.mill_compare import Case, run_cases
 
-COIL = coil.COILS["coil-30"]
+SEEDS = (1, 2, 3)
+RATIO = {"coil-30": 4.0, "coil-nmc": 3.0}   # monitor at most 1/4, 1/3 of position-only
+
+
+def cases_of(coil):
+    out = [Case(coil, "monitor", mill.Options(seed=s)) for s in SEEDS]
+    out += [Case(coil, mode, mill.Options(controller=c, seed=1))
+            for mode in ("position", "gaugemeter") for c in ("adaptive", "pid")]
+    out += [Case(coil, "monitor", mill.Options(controller="pid", seed=1))]
+    out += [Case(coil, "force", mill.Options(seed=s)) for s in SEEDS]
+    out += [Case(coil, "monitor", mill.Options(seed=s), quiet=True) for s in SEEDS]
+    return out
 
 
 @pytest.fixture(scope="module")
-def runs(fmu_dir):
-    for name in mill.STAND_FMUS:
+def figures(fmu_dir):
+    for name in mill.stand_fmus() + ("PidController",):
         require_fmu(fmu_dir, name)
-    table = {mode: mill.metrics(mill.run_coil(fmu_dir, COIL, mode), COIL) for mode in coil.MODES}
-    for mode, row in table.items():
-        print(mode, {k: round(v, 3) for k, v in row.items()})
-    return table
+    plan = {name: cases_of(coils.load(name).with_options(sensors="realistic"))
+            for name in RATIO}
+    flat = [case for cases in plan.values() for case in cases]
+    results = iter(run_cases(fmu_dir, flat, jobs=2))
+    out = {}
+    for name, cases in plan.items():
+        rows = []
+        for case in cases:
+            result = next(results)
+            rows.append((case.mode, case.options.controller, case.options.seed, case.quiet,
+                         result))
+            m, step = result["metrics"], result.get("step")
+            print(name, case.mode, case.options.controller, f"seed {case.options.seed}",
+                  "quiet" if case.quiet else "", {k: round(v, 3) for k, v in m.items()},
+                  {k: round(v, 3) for k, v in (step or {}).items()} if case.quiet else "")
+        out[name] = rows
+    return out
 
 
-@pytest.fixture(scope="module")
-def target_step(fmu_dir):
-    quiet = mill.quiet(COIL)
-    figures = mill.step_metrics(mill.run_coil(fmu_dir, quiet, "monitor"), quiet)
-    print("target change, monitor AGC:", figures)
-    return figures
+def pick(rows, mode, controller="adaptive", quiet=False):
+    return [r for m, c, s, q, r in rows if m == mode and c == controller and q == quiet]
 
 
-def test_gaugemeter_and_monitor_agc_hold_the_thickness(runs):
-    monitor, position = runs["monitor"], runs["position"]
-    assert monitor["h_2sigma_um"] <= 1.0
-    assert monitor["h_2sigma_um"] <= position["h_2sigma_um"] / 3.0
+@pytest.mark.parametrize("name", sorted(RATIO))
+def test_monitor_agc_with_the_adaptive_controller_holds_the_thickness(figures, name):
+    rows = figures[name]
+    worst = max(r["metrics"]["h_2sigma_um"] for r in pick(rows, "monitor"))
+    position = pick(rows, "position")[0]["metrics"]["h_2sigma_um"]
+    print(f"{name}: monitor, adaptive, worst of {len(SEEDS)} seeds: {worst:.3f} um; "
+          f"position-only {position:.3f} um; ratio {worst / position:.3f}")
+    assert worst <= 0.5
+    assert worst <= position / RATIO[name]
 
 
-def test_gaugemeter_agc_alone_falls_into_the_eccentricity_trap(runs):
-    # without the monitor's eccentricity estimate it does worse than its thickness model allows
-    assert runs["gaugemeter"]["h_2sigma_um"] > 3.0 * runs["monitor"]["h_2sigma_um"]
+@pytest.mark.parametrize("name", sorted(RATIO))
+def test_the_adaptive_controller_is_no_worse_than_the_pid_on_thickness(figures, name):
+    rows = figures[name]
+    for mode in ("gaugemeter", "monitor"):
+        adaptive = pick(rows, mode)[0]["metrics"]["h_2sigma_um"]
+        pid = pick(rows, mode, "pid")[0]["metrics"]["h_2sigma_um"]
+        print(f"{name}, {mode}: adaptive {adaptive:.3f} um, PID {pid:.3f} um")
+        assert adaptive <= pid
+    # Position only: both hold the gap, and the strip sets the thickness. The PID's compliance
+    # closes the gap a little where the eccentricity's force dip lets the piston extend, which
+    # by chance thins the strip where the eccentricity thickens it: a difference of 0.1 %.
+    adaptive = pick(rows, "position")[0]["metrics"]["h_2sigma_um"]
+    pid = pick(rows, "position", "pid")[0]["metrics"]["h_2sigma_um"]
+    print(f"{name}, position: adaptive {adaptive:.4f} um, PID {pid:.4f} um")
+    assert adaptive <= 1.002 * pid
 
 
-def test_fixed_force_holds_force_and_porosity(runs):
-    force = runs["force"]
-    assert force["F_max_dev_pct"] <= 0.5
-    assert force["eps_max_pp"] <= 0.2
-    # the trade-off: density held, thickness left to the coating weight
-    assert force["h_2sigma_um"] > runs["monitor"]["h_2sigma_um"]
+@pytest.mark.parametrize("name", sorted(RATIO))
+def test_fixed_force_holds_force_and_porosity_against_the_load_cells_noise(figures, name):
+    rows = pick(figures[name], "force")
+    force = max(r["metrics"]["F_max_dev_pct"] for r in rows)
+    porosity = max(r["metrics"]["eps_max_pp"] for r in rows)
+    print(f"{name}, force: worst force deviation {force:.3f} %, porosity {porosity:.4f} pp")
+    assert force <= 0.5 and porosity <= 0.2
+    monitor = pick(figures[name], "monitor")[0]["metrics"]
+    assert min(r["metrics"]["h_2sigma_um"] for r in rows) > monitor["h_2sigma_um"]  # trade-off
 
 
-def test_thickness_target_change(target_step):
-    assert target_step["settle_s"] <= target_step["limit_s"]
-    assert target_step["overshoot_um"] <= 0.5
+@pytest.mark.parametrize("name", sorted(RATIO))
+def test_the_thickness_target_change(figures, name):
+    """With realistic sensors the exit thickness wanders by 2 sigma of about 0.1 um (the noise
+    the gauge and the load cell leave in the gap, docs/mill.md), so no loop keeps it inside
+    +-0.1 um for good: the change is done by the limit when the strip rolled from then on is
+    within 0.1 um of the new target on average, with no more spread around it than the noise
+    floor before the change; the loop's own settling is the ideal-sensor run's (below)."""
+    for result in pick(figures[name], "monitor", quiet=True):
+        step = result["step"]
+        print(f"{name}: target change {step}")
+        assert abs(step["mean_after_um"]) <= 0.1
+        assert step["rms_after_um"] <= 2.0 * max(0.05, step["rms_before_um"])
+        assert step["overshoot_um"] <= 0.3
+
+
+@pytest.mark.parametrize("name", sorted(RATIO))
+def test_the_target_change_with_ideal_sensors_settles_within_the_limit(fmu_dir, name):
+    quiet = coils.load(name).quiet()
+    step = mill.step_metrics(mill.run_coil(fmu_dir, quiet, "monitor", progress=False), quiet)
+    print(f"{name}, ideal sensors: target change {step}")
+    assert step["settle_s"] <= step["limit_s"] and step["overshoot_um"] <= 0.3

@@ -4,18 +4,35 @@ import math
 import pytest
 from scipy.optimize import brentq
 
-from fmu_plant import electrodes, stand
+from fmu_plant import stand
+from orchestrator.experiment import files
 
 P = {**stand.DEFAULTS}
 S_C = stand.solid_thickness(P)
 
 
-@pytest.mark.parametrize("electrode", sorted(electrodes.ELECTRODES))
-def test_parameter_sets_are_valid_and_documented(electrode):
-    p = {**stand.DEFAULTS, **electrodes.ELECTRODES[electrode]}
-    assert stand.validate_parameters(p) == []
-    for name in electrodes.ELECTRODES[electrode]:
-        assert name in electrodes.SOURCES, f"{name} has no source"
+@pytest.mark.parametrize("electrode", files.shipped("electrodes"))
+def test_the_shipped_electrodes_are_valid_stand_parameters(electrode):
+    data = files.read_json(files.DATA / "electrodes" / f"{electrode}.json", "electrode")
+    values = {k: v for k, v in data.items() if k in stand.DEFAULTS}
+    assert stand.validate_parameters({**stand.DEFAULTS, **values}) == []
+
+
+def test_a_coating_weight_that_would_reach_zero_is_refused():
+    """At cw_amplitude 2 the entry coating weight went below zero (H = -150 um), at 1 its first
+    zero was a ZeroDivisionError in exit_state: both are impossible parameters now."""
+    for amplitude in (1.0, 2.0):
+        errors = stand.validate_parameters({**P, "cw_amplitude": amplitude})
+        assert any("cw_amplitude" in e and "must be < 1" in e for e in errors)
+    assert stand.validate_parameters({**P, "cw_amplitude": 0.999}) == []
+
+
+def test_target_problem_names_what_the_strip_cannot_be_rolled_to():
+    assert stand.target_problem(124e-6, P) is None
+    assert "infinite line load" in stand.target_problem(stand.t_min(P), P)
+    H = stand.entry_thickness(S_C, P)
+    assert "thicker than the entry strip" in stand.target_problem(H * 1.01, P)
+    assert stand.target_problem(H, P) is None
 
 
 def test_meyer_porosity_law_limits_and_scale():

@@ -8,7 +8,7 @@ import pytest
 
 from orchestrator.mill import coil, stand as mill, direct as stand_direct
 
-COIL = coil.COILS["coil-30"]
+COIL = coil.load("coil-30")
 SETUP = mill.setup(COIL)
 X0, F0, P = SETUP["x"], SETUP["F"], SETUP["params"]
 

@@ -4,10 +4,12 @@ with the project master's Jacobi run (the coupling of both hosts' fixed-step alg
 1e-9 relative. Both hosts pass on the outputs they read in initialization mode, so this holds
 because every FMU computes its outputs when they are read there (fmu_common.core).
 
-The SSP holds no timed events: the coil runs at its initial speed and thickness target. ecos
-applies parameter sets by name across components, so its copy names every component's set
-"initial" (orchestrator.archives.ssp names them per component).
+The coil here has no timed events (one speed, one target): it runs at its initial speed and
+thickness target. ecos applies parameter sets by name across components, so its copy names
+every component's set "initial" (orchestrator.archives.ssp names them per component).
 """
+from dataclasses import replace
+
 import pytest
 
 from conftest import require_fmu
@@ -20,7 +22,8 @@ from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from fmpy import read_model_description  # noqa: E402
 
 log_output_level(CosimLogLevel.ERROR)
-COIL = {**coil.COILS["coil-30"], "stop_time": 1.5}
+_FULL = coil.load("coil-30")
+COIL = replace(_FULL, stop_time=1.5, target=_FULL.target[:1], speed=_FULL.speed[:1])
 NS = 1_000_000_000
 COMPARED = (("plant", "x"), ("plant", "p_L"), ("stand", "F"), ("stand", "h"),
             ("stand", "h_gauge"), ("gauge", "x_ref"), ("controller", "v"))
@@ -28,12 +31,13 @@ COMPARED = (("plant", "x"), ("plant", "p_L"), ("stand", "F"), ("stand", "h"),
 
 @pytest.fixture(scope="module")
 def archive(fmu_dir, tmp_path_factory):
-    for name in mill.STAND_FMUS:
+    for name in mill.stand_fmus("monitor"):
         require_fmu(fmu_dir, name)
     path = tmp_path_factory.mktemp("stand_ssp") / "stand.ssp"
-    system, starts = mill.export_setup(fmu_dir, COIL, "monitor")
-    return ssp.export_ssp(system, path, name="RollStand_monitor", stop_time=COIL["stop_time"],
-                          step_size=COIL["step_size"], inputs=starts)
+    system, starts, events = mill.export_setup(fmu_dir, COIL, "monitor")
+    assert events == []
+    return ssp.export_ssp(system, path, name="RollStand_monitor", stop_time=COIL.stop_time,
+                          step_size=COIL.step_size, inputs=starts)
 
 
 def test_the_stand_ssp_validates_and_holds_four_components(archive):
@@ -43,7 +47,7 @@ def test_the_stand_ssp_validates_and_holds_four_components(archive):
     with zipfile.ZipFile(archive) as z:
         names = z.namelist()
     # each FMU that gets start values is packed as <instance>-<FMU>.fmu carrying them
-    for fmu in ("AgcPlant", "PidController", "RollStand", "GaugeController"):
+    for fmu in ("AgcPlant", "AdaptiveBacksteppingController", "RollStand", "GaugeController"):
         assert [n for n in names if n.startswith("resources/") and n.endswith(f"{fmu}.fmu")]
 
 
@@ -53,7 +57,7 @@ def run_in_libcosim(archive, fmu_dir):
     execution.add_observer(observer)
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
     assert sorted(index) == ["controller", "gauge", "plant", "stand"]
-    assert execution.simulate_until(int(round(COIL["stop_time"] * NS)))
+    assert execution.simulate_until(int(round(COIL.stop_time * NS)))
     paths = {c.name: c.path for c in mill.stand_system(fmu_dir, COIL, "monitor").components.values()}
     theirs = {}
     for instance, name in COMPARED:
@@ -64,7 +68,7 @@ def run_in_libcosim(archive, fmu_dir):
 
 def test_libcosim_runs_the_stand_and_rolls_the_target(archive, fmu_dir):
     theirs = run_in_libcosim(archive, fmu_dir)
-    assert abs(theirs[("stand", "h")] - COIL["h_target"]) < 2e-6
+    assert abs(theirs[("stand", "h")] - COIL.h_target) < 2e-6
     assert abs(theirs[("plant", "x")] - mill.setup(COIL)["x"]) < 20e-6
 
 
@@ -77,8 +81,8 @@ def master_jacobi(fmu_dir):
     for qualified, value in starts.items():
         if qualified not in inputs:
             system.set_start(qualified, value)
-    ours = system.run(COIL["stop_time"], COIL["step_size"], inputs=inputs, coupling="jacobi",
-                      order=["controller", "gauge", "stand", "plant"], progress=False)
+    ours = system.run(COIL.stop_time, COIL.step_size, inputs=inputs, coupling="jacobi",
+                      order=mill.order_of(system), progress=False)
     return {f"{i}.{n}": float(ours[f"{i}.{n}"][-1]) for i, n in COMPARED}
 
 
@@ -127,14 +131,14 @@ def ecos_run(archive, tmp_path_factory):
            "LD_PRELOAD": str(libpython)}
     renamed = tmp_path_factory.mktemp("ecos") / "stand-ecos.ssp"
     done = subprocess.run([sys.executable, "-c", ECOS_RUN, str(archive), str(renamed),
-                           str(COIL["stop_time"]), json.dumps(COMPARED)],
+                           str(COIL.stop_time), json.dumps(COMPARED)],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def test_ecos_runs_the_stand_and_rolls_the_target(ecos_run):
-    assert abs(ecos_run["stand.h"] - COIL["h_target"]) < 2e-6
+    assert abs(ecos_run["stand.h"] - COIL.h_target) < 2e-6
     assert abs(ecos_run["plant.x"] - mill.setup(COIL)["x"]) < 20e-6
 
 

@@ -13,7 +13,7 @@ from orchestrator.cli.options import experiment_arguments, sensors_argument
 from orchestrator.cli.registry import command, warn_once
 from orchestrator.experiment.checks import parse_set
 from orchestrator.experiment.loop import gain_set, loop_system, sensor_set
-from orchestrator.master.fmi import CosimError, close_matches
+from orchestrator.master.fmi import CosimError
 from orchestrator.master.system import check_grid
 
 
@@ -85,14 +85,14 @@ def _build_arguments(p):
 def _run(args):
     from orchestrator.experiment import metrics, plots
 
-    if _is_coil(args.scenario):
+    if _kind(args.scenario) == "coil":
         from orchestrator.cli.mill import run_coil
 
         return run_coil(args)
     if not args.controller:
-        raise CosimError("run needs --controller (or a coil scenario with --mode)")
+        raise CosimError("run needs --controller (or a coil scenario, with --mode)")
     if args.mode:
-        raise CosimError(f"--mode is for a coil scenario (coil-30, ...), not {args.scenario}")
+        raise CosimError(f"--mode is for a coil scenario, not {args.scenario} (a loop)")
     check_experiment(args, [args.controller])
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     scenario, result, table = simulate(args, args.controller, fmu_dir)
@@ -110,7 +110,8 @@ def _run(args):
 def _(parser):
     experiment_arguments(parser)
     parser.add_argument("--controller", default=None, choices=tuple(builder.CONTROLLERS),
-                        help="the position controller (not for a coil scenario)")
+                        help="the position controller (a coil: of the stand's fixed-gap modes, "
+                             "adaptive by default, or pid)")
     parser.add_argument("--mode", default=None, choices=("position", "gaugemeter", "monitor",
                                                          "force"),
                         help="with a coil scenario: the mode of the stand (default monitor)")
@@ -122,8 +123,11 @@ def _(parser):
 def _compare(args):
     from orchestrator.experiment import metrics, plots
 
-    if _is_coil(args.scenario):
+    if _kind(args.scenario) == "coil":
         return _compare_coil(args)
+    if args.controller:
+        raise CosimError("--controller is for a coil's position controller: compare runs a loop "
+                         "scenario with all three controllers")
     check_experiment(args, list(builder.CONTROLLERS))
     fmu_dir = ensure_fmus(args.fmus, list(builder.CONTROLLERS))
     out = Path(args.output_dir or Path("results") / args.scenario)
@@ -142,10 +146,11 @@ def _compare(args):
     print(f"wrote {out}/: 3 CSVs, {figure.name}, metrics.md, metrics.json", file=sys.stderr)
 
 
-def _is_coil(name) -> bool:
-    from orchestrator.mill.coil import COILS
+def _kind(name) -> str:
+    """The kind of the scenario ``name`` (a shipped name or a path): loop, coil, ..."""
+    from orchestrator.experiment import scenario as scenarios
 
-    return name in COILS
+    return scenarios.kind_of(scenarios.find(name))
 
 
 def _compare_coil(args):
@@ -158,6 +163,9 @@ def _compare_coil(args):
 @_compare.configure
 def _(parser):
     experiment_arguments(parser)
+    parser.add_argument("--controller", default=None, choices=tuple(builder.CONTROLLERS),
+                        help="a coil: the stand's position controller in its fixed-gap modes "
+                             "(adaptive, the default, or pid); a loop scenario runs all three")
     parser.add_argument("--output-dir", type=Path, default=None,
                         help="folder for the results (default results/<scenario>/)")
 
@@ -178,15 +186,31 @@ def _export_ssp(args):
     from orchestrator.archives import ssp
 
     if args.stand:
-        return _export_stand_ssp(args)
+        if args.scenario:
+            raise CosimError("--stand COIL is --scenario COIL: give one of them")
+        args.scenario = args.stand
+    if args.scenario and _kind(args.scenario) == "coil":
+        from orchestrator.cli.mill import export_coil
+
+        if args.coupling is not None:
+            raise CosimError("--coupling: the stand's archive is the same for either coupling "
+                             "(its controllers serve Jacobi and Gauss-Seidel hosts alike)")
+        return export_coil(args)
+    if args.stand is not None:
+        raise CosimError(f"--stand {args.stand}: a loop scenario, not a coil")
+    if args.mode is not None:
+        raise CosimError(f"--mode is for a coil scenario, not "
+                         f"{args.scenario or 'the loop without a scenario'}")
     if not args.controller:
-        raise CosimError("export-ssp needs --controller (or --stand COIL for the roll stand)")
+        raise CosimError("export-ssp needs --controller (or a coil scenario for the stand)")
+    args.coupling = args.coupling or "jacobi"
     output = checks.output_path(args.output, ".ssp")
     s = scenarios.load(args.scenario) if args.scenario else None
     if s is not None:
-        stop_time, step = checks.check_static(s, args.step, None)
+        stop_time, step = checks.check_static(s, args.step, args.stop_time)
     else:
-        stop_time, step = 3.0, (1e-3 if args.step is None else args.step)
+        stop_time = 3.0 if args.stop_time is None else args.stop_time
+        step = 1e-3 if args.step is None else args.step
         check_grid(stop_time, step)
     sets = parse_set(args.set)
     gain_set(args.controller, args.gains)
@@ -207,34 +231,16 @@ def _export_ssp(args):
               file=sys.stderr)
 
 
-def _export_stand_ssp(args):
-    """The whole roll stand of a coil as one SSP (:func:`orchestrator.mill.stand.export_setup`)."""
-    from orchestrator.archives import ssp
-    from orchestrator.experiment import checks
-    from orchestrator.mill import coil, stand as mill
-
-    if args.stand not in coil.COILS:
-        raise CosimError(f"unknown coil {args.stand!r}{close_matches(args.stand, coil.COILS)}; "
-                         f"known: {', '.join(coil.COILS)}")
-    chosen = coil.COILS[args.stand]
-    output = checks.output_path(args.output, ".ssp")
-    system, starts = mill.export_setup(builder.ensure_fmus(args.fmus, mill.STAND_FMUS), chosen,
-                                       args.mode)
-    print(ssp.export_ssp(system, output, name=f"RollStand_{args.mode}",
-                         stop_time=chosen["stop_time"], step_size=chosen["step_size"],
-                         inputs=starts))
-
-
 @_export_ssp.configure
 def _(parser):
     parser.add_argument("--controller", choices=tuple(builder.CONTROLLERS), default=None,
-                        help="the position controller of the plant + controller loop")
+                        help="the position controller of the plant + controller loop (a coil: "
+                             "of the stand, adaptive by default, or pid)")
     parser.add_argument("--stand", default=None, metavar="COIL",
-                        help="export the whole roll stand of this coil instead (plant, PID, "
-                             "stand, gauge controller; or the force loop with --mode force)")
-    parser.add_argument("--mode", default="monitor", choices=("position", "gaugemeter",
-                                                              "monitor", "force"),
-                        help="with --stand: the mode of the stand (default monitor)")
+                        help="the same as --scenario COIL: the whole roll stand of a coil")
+    parser.add_argument("--mode", default=None, choices=("position", "gaugemeter",
+                                                         "monitor", "force"),
+                        help="a coil: the mode of the stand (default monitor)")
     parser.add_argument("--output", type=Path, required=True, help="the .ssp file")
     parser.add_argument("--fmus", type=Path, default=None)
     parser.add_argument("--scenario", default=None,
@@ -242,9 +248,10 @@ def _(parser):
                              "scenario (events: in the SSD for ecos, and in "
                              "<output>-scenario.json for libcosim)")
     parser.add_argument("--step", type=float, default=None)
+    parser.add_argument("--stop-time", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
     parser.add_argument("--gains", default=None)
-    parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default="jacobi",
+    parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default=None,
                         help="how the tool that loads the SSP exchanges values: jacobi (libcosim "
                              "and most SSP tools) or gauss-seidel; the controllers' defaults "
                              "serve both")

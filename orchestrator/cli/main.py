@@ -77,7 +77,11 @@ def main(argv=None) -> int:
     try:
         return int(args.handler(args) or 0)
     except CosimError as error:
-        print(f"agc-cosim: error: {error}", file=sys.stderr)
+        # one line per problem, each led by the program's name; an FMU's log tail, which
+        # follows its refusal indented, stays as it is
+        for line in str(error).splitlines() or [""]:
+            print(line if line.startswith(" ") else f"agc-cosim: error: {line}",
+                  file=sys.stderr)
         return 2
     except OSError as error:  # a file the user named cannot be written or read
         where = f"{error.filename}: " if getattr(error, "filename", None) else ""

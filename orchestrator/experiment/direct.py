@@ -105,7 +105,8 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     m = SimpleNamespace(**{spec.name: spec.start for spec in sensor_model.STATES
                            + sensor_model.OUTPUTS})
     sensor_model.reset(m, ps, state[0], state[1], state[2])
-    s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS})
+    s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS
+                           + tuple(getattr(law, "EXTRA_INPUTS", ()))})
     law.reset(s, p, state[0] if x_ref0 is None else x_ref0, m.x_m, m.xdot_m, m.p_L_m)
     advance, update, measure = physics.advance, law.update, sensor_model.measure
     m_r, m_l, b_r, b_l = pp["m_r"], pp["m_l"], pp["b_r"], pp["b_l"]

@@ -128,9 +128,9 @@ def _line(error) -> str:
     at = f"{where}: " if where else ""
     v, value = error.validator, error.instance
     if v in ("oneOf", "anyOf") and error.context:
-        from jsonschema.exceptions import best_match
-
-        return _line(best_match(error.context))
+        # the branch for the value's own JSON type: its errors, not "must be a string"
+        inner = [e for e in error.context if e.relative_path or e.validator != "type"]
+        return "; ".join(dict.fromkeys(_line(e) for e in inner or error.context))
     if v == "additionalProperties":
         known = list(error.schema.get("properties", {}))
         unknown = sorted(set(value) - set(known))

@@ -302,8 +302,10 @@ class _Plan:
                     s_inst, s_var = split_name(source)
                     fmu.set(t_var, self.fmus[s_inst].get(s_var))
             fmu.exit_initialization()
-        for name in self.order:  # a refused start value is only logged by the FMU (fmi2SetReal
-            fmu = self.fmus[name]  # cannot fail in pythonfmu): stop here, not steps later
+            # a refused start value is only logged by the FMU (fmi2SetReal cannot fail in
+            # pythonfmu): stop here, not steps later, and at the first FMU in the order they
+            # initialise, the cause (an FMU with impossible parameters has NaN outputs, which
+            # the FMUs initialised after it would refuse in turn)
             if fmu.errors_logged > errors_before[name]:
                 reason = next((m for m in reversed(fmu.recent_log) if m.startswith("[Error]")),
                               "").removeprefix("[Error] ").splitlines()[:1]

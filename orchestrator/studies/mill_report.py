@@ -1,160 +1,229 @@
-"""The mill around the cylinder: ``compare --scenario coil-...`` and ``agc-cosim mill-report``.
+"""The mill report, ``agc-cosim mill-report``: ``docs/mill.md`` and its figures.
 
-``compare_coil`` runs a coil of :data:`orchestrator.mill.coil.COILS` in the four modes, writes one CSV
-per mode, ``metrics.md``/``metrics.json`` and a figure of thickness and porosity along the coil.
-``mill-report`` writes ``docs/mill.md`` with those tables and figures for every coil, the
-thickness-target change, the force loop's step response and the eccentricity trap.
+Every figure comes from realistic sensors (the plant's encoder and transducer, the stand's
+thickness gauge and load cell; :data:`SEEDS` of their noise, the worst reported) through the
+FMUs in the project's master: each shipped coil in every fixed-gap mode with both position
+controllers and in the force mode, the thickness-target change, the noise each sensor puts
+into the gap, the eccentricity trap and the force loop's step. The runs go to worker
+processes (:func:`orchestrator.studies.mill_compare.run_cases`).
 """
 from __future__ import annotations
 
-import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from fmu_plant import mill_sensors, sensors as plant_sensors
+from orchestrator.mill import stand as mill
+from orchestrator.studies import mill_figures
+from orchestrator.studies.mill_compare import Case, run_cases
 
-from orchestrator.mill import coil as coils, stand as mill  # noqa: E402
-
-COLUMNS = (("h_2sigma_um", "h dev. 2 sigma [um]", 3), ("h_max_um", "h dev. max [um]", 3),
-           ("h_mean_um", "h mean dev. [um]", 3), ("eps_2sigma_pp", "porosity 2 sigma [pp]", 3),
-           ("eps_max_pp", "porosity max dev. [pp]", 3), ("F_range_pct", "force range +- [%]", 2),
-           ("F_max_dev_pct", "force max dev. [%]", 2))
-
-
-def markdown(table: dict) -> str:
-    lines = ["| mode | " + " | ".join(c[1] for c in COLUMNS) + " |",
-             "|---|" + "---|" * len(COLUMNS)]
-    for mode, row in table.items():
-        lines.append(f"| {mode} | " + " | ".join(f"{row[k]:.{d}f}" for k, _, d in COLUMNS) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def plot_coil(runs: dict, coil: dict, path, title="") -> Path:
-    """Thickness and porosity deviation along the coil (strip position), one line per mode."""
-    s = mill.setup(coil)
-    fig, (ax_h, ax_e, ax_f) = plt.subplots(3, 1, sharex=True, figsize=(9, 8),
-                                           constrained_layout=True)
-    for i, (mode, result) in enumerate(runs.items()):
-        x = result["stand.s_strip"]
-        ax_h.plot(x, 1e6 * (result["stand.h"] - mill.target_at(coil, result.time)), lw=0.9,
-                  color=f"C{i}", label=mode)
-        ax_e.plot(x, 100 * (result["stand.eps"] - s["eps"]), lw=0.9, color=f"C{i}", label=mode)
-        ax_f.plot(x, 1e-3 * result["stand.F"], lw=0.9, color=f"C{i}", label=mode)
-    ax_h.set_ylabel("exit thickness - target [um]")
-    ax_e.set_ylabel("porosity - set-up [pp]")
-    ax_f.set_ylabel("roll force [kN]")
-    ax_f.set_xlabel("strip position at the gap [m]")
-    for ax in (ax_h, ax_e, ax_f):
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small", ncol=4)
-    ax_h.set_title(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+SEEDS = (1, 2, 3)
+CONTROLLERS = ("adaptive", "pid")
+FIXED_GAP = ("position", "gaugemeter", "monitor")
+#: the sensors of the noise-transfer runs: each alone, then all (realistic values)
+_REAL = mill_sensors.SENSOR_SETS["realistic"]
+NOISE_CASES = {
+    "ideal": {},
+    "encoder and pressure transducer": {"plant": dict(plant_sensors.SENSOR_SETS["realistic"])},
+    "thickness gauge": {"stand": {k: _REAL[k] for k in ("gauge_noise", "gauge_tau",
+                                                         "gauge_quantum")}},
+    "load cell": {"stand": {k: _REAL[k] for k in ("load_cell_noise", "load_cell_bandwidth")}},
+    "all": {"plant": dict(plant_sensors.SENSOR_SETS["realistic"]), "stand": dict(_REAL)},
+}
+NOISE_FROM = 6.0   # the noise-transfer window starts once the monitor has learnt [s]
 
 
-def compare_coil(fmu_dir, name: str, out: Path, coupling="gauss-seidel"):
-    """Run coil ``name`` in every mode into ``out``; ``(table, runs, figure path)``."""
-    coil = coils.COILS[name]
-    out.mkdir(parents=True, exist_ok=True)
-    runs, table = {}, {}
-    for mode in coils.MODES:
-        runs[mode] = mill.run_coil(fmu_dir, coil, mode, coupling=coupling)
-        runs[mode].write_csv(out / f"{name}-{mode}.csv")
-        table[mode] = mill.metrics(runs[mode], coil)
-    figure = plot_coil(runs, coil, out / f"{name}.png", f"{name}: thickness, porosity and force along the coil")
-    (out / "metrics.md").write_text(markdown(table))
-    (out / "metrics.json").write_text(json.dumps(table, indent=2) + "\n")
-    return table, runs, figure
+def worst(rows: list[dict]) -> dict:
+    """The worst of each metric over the seeds' ``rows``: the largest in magnitude."""
+    return {k: max((r[k] for r in rows), key=abs) for k in rows[0]} if rows else {}
 
 
-def force_step(fmu_dir, coil: dict, folder: Path):
-    """The force loop's response to a +5 % set-point step at 1 s on the quiet coil."""
-    quiet = mill.quiet(coil)
-    s = mill.setup(quiet)
-    system = mill.stand_system(fmu_dir, quiet, "force")
-    result = system.run(2.0, quiet["step_size"], inputs={"stand.v_strip": 0.5,
-                                                          "force.F_ref": s["F"]},
-                        events=[(0.5, "force.F_ref", 1.05 * s["F"])],
-                        order=["force", "stand", "plant"])
-    t, F = result.time, result["stand.F"]
-    target = 1.05 * s["F"]
-    after = t >= 0.5
-    outside = np.nonzero(np.abs(F[after] - target) > 0.005 * s["F"])[0]
-    settle = float(t[after][outside[-1] + 1] - 0.5) if len(outside) else 0.0
-    overshoot = max(0.0, float(np.max(F[after]) - target) / s["F"] * 100)
-    fig, ax = plt.subplots(figsize=(8, 3.5), constrained_layout=True)
-    ax.plot(t, 1e-3 * F, label="roll force F")
-    ax.plot(t, 1e-3 * result["force.F_d"], "k--", lw=1, label="shaped set-point F_d")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("force [kN]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    path = folder / "mill-force-step.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return {"settle_0.5pct_s": settle, "overshoot_pct": overshoot}, path
+def coil_cases(coil) -> list[Case]:
+    """The seeds of every fixed-gap mode with both controllers, and of the force mode."""
+    real = coil.with_options(sensors="realistic")
+    cases = [Case(real, mode, mill.Options(controller=c, seed=s))
+             for mode in FIXED_GAP for c in CONTROLLERS for s in SEEDS]
+    cases += [Case(real, "force", mill.Options(seed=s)) for s in SEEDS]
+    cases += [Case(real, "monitor", mill.Options(controller=c, seed=s), quiet=True)
+              for c in CONTROLLERS for s in SEEDS]
+    return cases
 
 
-def eccentricity_trap(fmu_dir, coil: dict) -> dict:
-    """Thickness 2 sigma with eccentricity alone: held gap, gaugemeter, monitor without and with
-    the eccentricity estimate."""
-    only = {**coil, "stand": {**coil["stand"], "cw_amplitude": 0.0}}
-    figures = {}
-    for label, mode, extra in (("position", "position", {}), ("gaugemeter", "gaugemeter", {}),
-                               ("monitor, no ecc. estimate", "monitor", {"ecc_comp": 0.0}),
-                               ("monitor", "monitor", {})):
-        system = mill.stand_system(fmu_dir, only, mode)
-        system.components["gauge"].start_values.update(extra)
-        inputs, events, functions = mill.run_inputs(only, mode)
-        result = system.run(only["t_change"], only["step_size"], inputs=inputs, events=events,
-                            input_functions=functions, order=["controller", "gauge", "stand",
-                                                              "plant"])
-        figures[label] = mill.metrics(result, {**only, "t_change": only["t_change"] + 1})
-    return figures
+def noise_cases(coil) -> list[Case]:
+    """The quiet coil in the monitor mode, each sensor alone (seed 1), both controllers."""
+    return [Case(coil.quiet(), "monitor", mill.Options(controller=c, sets=sets, seed=1),
+                 extra={"label": label})
+            for c in CONTROLLERS for label, sets in NOISE_CASES.items()]
 
 
-def generate(fmu_dir, output: Path) -> None:
-    figures_dir = output.parent / "figures"
-    figures_dir.mkdir(parents=True, exist_ok=True)
+def trap_cases(coil) -> list[Case]:
+    """Eccentricity alone (no coating-weight variation), realistic sensors, seed 1."""
+    only = replace(coil.with_options(sensors="realistic"),
+                   disturbances={**coil.disturbances, "cw_amplitude": 0.0})
+    out = []
+    for label, mode, sets in (("position", "position", {}), ("gaugemeter", "gaugemeter", {}),
+                              ("monitor, no ecc. estimate", "monitor", {"gauge": {"ecc_comp": 0.0}}),
+                              ("monitor", "monitor", {})):
+        out.append(Case(only, mode, mill.Options(sets=sets, seed=1), extra={"label": label}))
+    return out
+
+
+def coil_section(coil, results: list[dict], figures: Path) -> tuple[list[str], dict]:
+    """The section of one coil: its table, its figure, its target change; and its figures."""
+    cases = coil_cases(coil)
+    by = {}
+    for case, out in zip(cases, results):
+        key = (case.mode, case.options.controller if case.mode != "force" else "force", case.quiet)
+        by.setdefault(key, []).append(out)
+    table = {}
+    for mode in FIXED_GAP:
+        for c in CONTROLLERS:
+            table[f"{mode}, {c}"] = worst([o["metrics"] for o in by[(mode, c, False)]])
+    table["force"] = worst([o["metrics"] for o in by[("force", "force", False)]])
+    steps = {c: [o["step"] for o in by[("monitor", c, True)]] for c in CONTROLLERS}
+    seed1 = {f"{mode}, {c}": by[(mode, c, False)][0]["columns"]
+             for mode, c in (("position", "adaptive"), ("monitor", "adaptive"),
+                             ("monitor", "pid"))}
+    seed1["force"] = by[("force", "force", False)][0]["columns"]
+    figure = mill_figures.along_coil(seed1, coil, figures / f"mill-{coil.name}.png")
+    from orchestrator.studies.mill_compare import markdown
+
+    lines = [f"## {coil.name}", "", coil.description + ".", "",
+             f"Electrode {coil.electrode_name}, mill {coil.mill_name}; worst of seeds "
+             f"{', '.join(map(str, SEEDS))} in every column.", "",
+             markdown(table, "mode, position controller"),
+             f"![{coil.name}](figures/{figure.name})", "",
+             "Thickness-target change on the same coil without disturbances, monitor AGC "
+             f"(limit: two transport delays + 0.3 s; within 0.1 um of the new target, of the "
+             f"thickness averaged over {mill.STEP_AVERAGE:g} s of strip, and, in brackets, of "
+             "the thickness itself; worst of the seeds):", "",
+             "| position controller | settled after [s] | limit [s] | overshoot [um] |",
+             "|---|---|---|---|"]
+    for c in CONTROLLERS:
+        m = {k: max(step[k] for step in steps[c]) for k in steps[c][0]}
+        lines.append(f"| {c} | {_seconds(m['settle_avg_s'])} ({_seconds(m['settle_s'])}) | "
+                     f"{m['limit_s']:.2f} | {m['overshoot_um']:.3f} |")
+    lines.append("")
+    track = {c: table[f"monitor, {c}"]["track_rms_um"] for c in CONTROLLERS}
+    ratio = {c: table[f"monitor, {c}"]["h_2sigma_um"] / table[f"position, {c}"]["h_2sigma_um"]
+             for c in CONTROLLERS}
+    lines += [f"In the monitor mode the adaptive controller follows its reference to "
+              f"{track['adaptive']:.3f} um RMS, the PID to {track['pid']:.3f} um; the exit "
+              f"thickness 2 sigma is {ratio['adaptive']:.2f} of position-only with the adaptive "
+              f"controller, {ratio['pid']:.2f} with the PID.", ""]
+    summary = {"table": table, "steps": steps, "track_rms_um": track, "ratio": ratio}
+    return lines, summary
+
+
+def _seconds(value: float) -> str:
+    return "never" if math.isinf(value) else f"{value:.2f}"
+
+
+def noise_section(coil, results: list[dict], figures: Path) -> tuple[list[str], dict]:
+    """What each sensor puts into the gap: the quiet coil's thickness spread, and its spectrum
+    against the gauge's noise (the noise transfer)."""
+    cases = noise_cases(coil)
+    spread = {}
+    columns = {}
+    for case, out in zip(cases, results):
+        t = out["columns"]["time"]
+        inside = (t >= NOISE_FROM) & (t < coil.t_change)
+        h = out["columns"]["stand.h"][inside] - coil.h_target
+        spread[(case.options.controller, case.extra["label"])] = 2e6 * float(np.std(h))
+        columns[(case.options.controller, case.extra["label"])] = out["columns"]
+    figure, gains = mill_figures.noise_transfer(columns, coil, NOISE_FROM,
+                                                figures / "mill-noise-transfer.png")
+    lines = ["## Noise transfer: what the sensors put into the gap", "",
+             f"{coil.name} without disturbances, monitor AGC, from {NOISE_FROM:g} s (the "
+             "monitor has learnt the springback by then) to the target change: the spread of "
+             "the exit thickness with each sensor alone at its realistic values (seed 1).", "",
+             "| sensors | " + " | ".join(f"h dev. 2 sigma, {c} [um]" for c in CONTROLLERS) + " |",
+             "|---|" + "---|" * len(CONTROLLERS)]
+    for label in NOISE_CASES:
+        lines.append(f"| {label} | " + " | ".join(f"{spread[(c, label)]:.3f}"
+                                                   for c in CONTROLLERS) + " |")
+    lines += ["", f"![noise transfer](figures/{figure.name})", "",
+              "The gauge's and the load cell's noise reach the gap attenuated at every "
+              "frequency: the largest gain from the gauge's noise to the exit thickness is "
+              f"{gains['thickness gauge']:.2f}, from the load cell's (through the gaugemeter, F/M) "
+              f"{gains['load cell']:.2f} (adaptive controller; the figure). Neither loop "
+              "amplifies them; what passes is the part below the gauge loop's bandwidth.", ""]
+    return lines, {"spread": spread, "gains": gains}
+
+
+def trap_section(coil, results: list[dict]) -> list[str]:
+    lines = [f"## The eccentricity trap of gaugemeter AGC ({coil.name}, eccentricity alone)", "",
+             "| mode | h dev. 2 sigma [um] | force range +- [%] |", "|---|---|---|"]
+    for case, out in zip(trap_cases(coil), results):
+        m = out["metrics"]
+        lines.append(f"| {case.extra['label']} | {m['h_2sigma_um']:.3f} | "
+                     f"{m['F_range_pct']:.2f} |")
+    return lines + [""]
+
+
+def generate(fmu_dir, output: Path, jobs: int = 2, coils=None) -> dict:
+    """Write the report into ``output`` (figures beside it) on ``coils`` (default: the shipped
+    ones; the first also gives the noise, trap and force-step sections); its figures."""
+    from orchestrator.mill import coil as coil_files
+
+    output = Path(output)
+    figures = output.parent / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
+    shipped = list(coils) if coils else [coil_files.load(n) for n in coil_files.coil_names()]
+    first = shipped[0]
+    plan = [(coil, coil_cases(coil)) for coil in shipped]
+    everything = [case for _, cases in plan for case in cases] + noise_cases(first) \
+        + trap_cases(first)
+    results = run_cases(fmu_dir, everything, jobs)
     lines = ["# The mill around the cylinder: electrode, roll stand, gauge and force control", "",
              "Generated by `agc-cosim mill-report` (do not edit). Every run goes through the "
-             "FMUs (AgcPlant, PidController, RollStand, GaugeController, ForceController) in the "
-             "project's master, Gauss-Seidel, 1 ms. Steady-coil figures from `t_settle` to the "
+             "FMUs in the project's master (Gauss-Seidel, 1 ms) with realistic sensors: the "
+             "plant's encoder (0.1 um, 0.05 um of noise) and pressure transducer (40 kPa), the "
+             "stand's thickness gauge (0.2 um at 20 ms of averaging, 0.1 um resolution) and "
+             "load cell (0.1 % of 1 MN at 100 Hz). Steady-coil figures from `t_settle` to the "
              "target change; thickness deviation is `stand.h - h_target` (2 sigma around its "
              "mean, max of the magnitude), porosity against the set-up exit porosity.", ""]
-    for name, coil in coils.COILS.items():
-        table, runs, figure = compare_coil(fmu_dir, name, Path("results") / name)
-        target = figures_dir / f"mill-{name}.png"
-        target.write_bytes(figure.read_bytes())
-        quiet = mill.quiet(coil)
-        steps = {mode: mill.step_metrics(mill.run_coil(fmu_dir, quiet, mode), quiet)
-                 for mode in ("position", "gaugemeter", "monitor")}
-        lines += [f"## {name}", "", coil["description"] + ".", "", markdown(table),
-                  f"![{name}](figures/{target.name})", "",
-                  "Thickness-target change on the same coil without disturbances (within "
-                  "0.1 um of the new target; limit two transport delays + 0.5 s):", "",
-                  "| mode | settled after [s] | limit [s] | overshoot [um] |", "|---|---|---|---|"]
-        for mode, m in steps.items():
-            settle = "never" if math.isinf(m["settle_s"]) else f"{m['settle_s']:.3f}"
-            lines.append(f"| {mode} | {settle} | {m['limit_s']:.2f} | {m['overshoot_um']:.3f} |")
-        lines.append("")
-    coil = coils.COILS["coil-30"]
-    trap = eccentricity_trap(fmu_dir, coil)
-    lines += ["## The eccentricity trap of gaugemeter AGC (coil-30, eccentricity alone)", "",
-              "| mode | h dev. 2 sigma [um] | force range +- [%] |", "|---|---|---|"]
-    lines += [f"| {k} | {v['h_2sigma_um']:.3f} | {v['F_range_pct']:.2f} |" for k, v in trap.items()]
-    step, path = force_step(fmu_dir, coil, figures_dir)
-    lines += ["", "## Fixed-force rolling: step response (+5 % set-point at 0.5 s)", "",
-              f"Within 0.5 % of the new force after {step['settle_0.5pct_s']:.3f} s, overshoot "
-              f"{step['overshoot_pct']:.3f} %. Rejection of the coating weight: see the `force` "
-              "rows above (the force stays within the range shown while the coating weight "
-              "varies by +-2 %).", "", f"![force step](figures/{path.name})", "",
-              f"_{time.perf_counter() - start:.0f} s to generate._", ""]
+    report = {}
+    k = 0
+    for coil, cases in plan:
+        section, report[coil.name] = coil_section(coil, results[k:k + len(cases)], figures)
+        lines += section
+        k += len(cases)
+    lines += ["## What the paper's controller is worth for thickness", "",
+              "| coil | monitor AGC, adaptive [um] | monitor AGC, PID [um] | position only [um] "
+              "| adaptive / position only |", "|---|---|---|---|---|"]
+    for coil in shipped:
+        t = report[coil.name]["table"]
+        lines.append(f"| {coil.name} | {t['monitor, adaptive']['h_2sigma_um']:.3f} | "
+                     f"{t['monitor, pid']['h_2sigma_um']:.3f} | "
+                     f"{t['position, adaptive']['h_2sigma_um']:.3f} | "
+                     f"{report[coil.name]['ratio']['adaptive']:.2f} |")
+    lines += ["", "Exit thickness 2 sigma, worst of the seeds. The adaptive controller's "
+              "feedforward, told the roll force and the gap's stiffness, follows its reference "
+              "closely enough for a gauge loop three times faster than the PID allows (Ki_gm "
+              "40 against 12 1/s: `orchestrator/mill/stand.py` derives both from the phase "
+              "margin), and the faster gaugemeter rejects more of the coating weight. With the "
+              "gap held (position only) the strip sets the thickness and both controllers give "
+              "the same; the gaugemeter alone cannot see the eccentricity, so both run it at "
+              "12 1/s.", ""]
+    n_noise = len(noise_cases(first))
+    section, report["noise"] = noise_section(first, results[k:k + n_noise], figures)
+    lines += section
+    k += n_noise
+    lines += trap_section(first, results[k:])
+    step, path = mill_figures.force_step(fmu_dir, first, figures)
+    report["force_step"] = step
+    lines += ["## Fixed-force rolling: step response (+5 % set-point at 0.5 s)", "",
+              f"{first.name} without disturbances, realistic sensors: within 0.5 % of the new "
+              f"force after {step['settle_0.5pct_s']:.3f} s, overshoot "
+              f"{step['overshoot_pct']:.3f} %. Rejection of the coating weight: the `force` rows "
+              "above.", "", f"![force step](figures/{path.name})", "",
+              f"_{len(everything) + 1} runs, {time.perf_counter() - start:.0f} s to generate._",
+              ""]
     output.write_text("\n".join(lines))
+    return report
