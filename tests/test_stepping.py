@@ -313,14 +313,20 @@ def test_the_choice_of_loop(monkeypatch):
 
 
 def test_progress_bar_draws_only_after_a_second(capsys):
-    bar = stepping._ProgressBar(100)
-    bar.update(50)
+    bar = stepping.progress_bar(100, enabled=True)
+    bar.update(25)
     assert capsys.readouterr().err == ""
-    bar.start -= 2.0   # as if the run had taken two seconds
-    bar.update(50)
+    bar.start_t -= 2.0   # as if the run had taken two seconds
+    bar.last_print_t -= 2.0
+    bar.update(25)
     bar.close()
     err = capsys.readouterr().err
-    assert "50.0 %" in err and err.endswith("\r")
+    assert " 50%" in err and "50/100" in err
+    assert not err.endswith("\n")  # leave=False: the line is cleared, none is left behind
+    quiet = stepping.progress_bar(100)  # default: on a terminal only (capsys is none)
+    quiet.update(100)
+    quiet.close()
+    assert capsys.readouterr().err == ""
 
 
 @compiled

@@ -1,9 +1,11 @@
-"""Sweeps on a local Dask cluster of 2 worker processes (orchestrator.studies.sweep, sweep_report).
+"""Sweeps of the loop on a local Dask cluster of 2 worker processes (orchestrator.studies.sweep).
 
-One cluster for the module (it takes seconds to start); the scenarios are cut to 0.3 s.
+One cluster for the module (it takes seconds to start), the local cluster users get (TLS with
+an in-memory certificate); the scenarios are cut to 0.3 s.
 """
 import argparse
 import csv
+import json
 import math
 import os
 import shlex
@@ -16,8 +18,8 @@ from orchestrator import cli
 from orchestrator.cli.loop import simulate
 from orchestrator.experiment.checks import parse_set
 from orchestrator.studies import sampling, sweep, sweep_report
+from orchestrator.master.fmi import CosimError
 from orchestrator.master.results import Result
-from orchestrator.studies.sweep_report import Table
 
 pytest.importorskip("distributed")
 CONTROLLER = "adaptive"
@@ -62,7 +64,7 @@ def test_sweep_rows_equal_the_runs_one_by_one(client, fmus, tmp_path):
     parameters = [name for name in rows[0] if name.startswith("plant.")]
     assert len(parameters) == len(sampling.DEFAULT_FACTORS)  # the model-error ranges
     for row in rows:
-        assert row["status"] == "ok" and int(row["worker"]) != os.getpid()
+        assert row["status"] == "ok" and int(row["worker"].rsplit(":", 1)[1]) != os.getpid()
         values = {name: float(row[name]) for name in parameters}
         reference = one_by_one(fmus, values)
         for name, value in reference.items():  # bit-identical: reset instances == fresh ones
@@ -118,31 +120,79 @@ def test_limit_cycle_and_targets_from_the_recording():
     assert settled["settle_time_s"] < sweep.SETTLE_BY
 
 
-def test_rows_are_on_disk_as_they_complete(tmp_path):
-    table = Table(tmp_path / "samples.csv", ["sample", "plant.F_c", "status"])
-    table.add({"sample": 1, "plant.F_c": 0.1 + 0.2, "status": "ok"})
-    with open(tmp_path / "samples.csv") as f:  # before finish(): an interrupted sweep keeps it
-        assert list(csv.DictReader(f)) == [{"sample": "1", "plant.F_c": repr(0.1 + 0.2),
-                                            "status": "ok"}]
-    table.add({"sample": 0, "plant.F_c": 2.0, "status": "failed"})
-    rows = table.finish()
-    assert [r["sample"] for r in rows] == [0, 1]
-    with open(tmp_path / "samples.csv") as f:
-        assert [float(r["plant.F_c"]) for r in csv.DictReader(f)] == [2.0, 0.1 + 0.2]
-
-
-def test_the_cli_runs_on_an_existing_scheduler(client, fmus, tmp_path, capsys):
-    address = client.scheduler.address
-    code = cli.main(["sweep", "--scenario", "step-up", "--controller", CONTROLLER,
-                     "--samples", "2", "--sampling", "uniform", "--seed", "3",
-                     "--vary", "plant.F_c=x0.8:x1.2", "--stop-time", str(STOP),
-                     "--fmus", str(fmus), "--scheduler", address, "--no-plots",
-                     "--output-dir", str(tmp_path)])
-    out, err = capsys.readouterr()
-    assert code == 0 and "2 of 2 samples finished: 2 ran" in out
-    # regression (issue 13): --no-plots still reported plots
-    assert "no figures" in err and "plots" not in err and not list(tmp_path.glob("*.png"))
-    with open(tmp_path / "samples.csv") as f:
+def test_the_cli_runs_a_campaign_and_refuses_to_change_it(fmus, tmp_path, capsys):
+    """The command line end to end on its own local cluster; then the refusals of --resume,
+    each one line before any cluster starts."""
+    scenario = tmp_path / "short.json"  # a scenario file of the user's, changed below
+    scenario.write_text(json.dumps({"stop_time": STOP, "step_size": 1e-3,
+                                    "inputs": {"controller.x_ref": 0.0},
+                                    "events": [{"time": 0.0, "variable": "controller.x_ref",
+                                                "value": 5e-4}]}))
+    out = tmp_path / "campaign"
+    command = ["sweep", "--scenario", str(scenario), "--controller", CONTROLLER,
+               "--samples", "2", "--sampling", "uniform", "--seed", "3",
+               "--vary", "plant.F_c=x0.8:x1.2", "--fmus", str(fmus), "--workers", "1",
+               "--no-plots", "--output-dir", str(out)]
+    assert cli.main(command) == 0
+    printed, err = capsys.readouterr()
+    assert "2 of 2 samples finished: 2 ran" in printed
+    # regression: --no-plots still reported plots
+    assert "no figures" in err and "plots" not in err and not list(out.glob("*.png"))
+    with open(out / "samples.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert all(2000.0 <= float(r["plant.F_c"]) <= 3000.0 for r in rows)
+    recorded = json.loads((out / "campaign.json").read_text())
+    assert recorded["sampling"]["ranges"] == ["plant.F_c=2000.0:3000.0"]
+
+    def refusal(*extra):
+        assert cli.main(["sweep", "--resume", str(out), "--fmus", str(fmus), *extra]) == 2
+        message = capsys.readouterr().err
+        assert message.count("\n") == 1 and message.startswith("agc-cosim: error: "), message
+        return message
+
+    assert "holds a campaign already: continue it with --resume" in (
+        cli.main(command) == 2 and capsys.readouterr().err)
+    assert "sampling.seed = 3, this command 4" in refusal("--seed", "4")
+    assert "sampling.method" in refusal("--sampling", "lhs")
+    assert "sampling.ranges" in refusal("--vary", "plant.F_c=x0.7:x1.3")
+    assert "fixed.plant.m_c = none, this command 1900.0" in refusal("--set", "plant.m_c=1900")
+    assert "controller = \"adaptive\", this command \"pid\"" in refusal("--controller", "pid")
+    # the same command again with --resume: nothing to run, the same table
+    assert cli.main(command[:-2] + ["--resume", str(out)]) == 0
+    assert "2 of 2 samples have their row, 0 to run" in capsys.readouterr().err
+    with open(out / "samples.csv") as f:
+        assert list(csv.DictReader(f)) == rows
+    # a changed scenario file and a changed FMU are refused
+    changed = json.loads(scenario.read_text())
+    changed["events"][0]["value"] = 4e-4
+    scenario.write_text(json.dumps(changed))
+    assert "the scenario is not the one the campaign ran" in refusal()
+    scenario.write_text(json.dumps({**changed, "events": [dict(changed["events"][0], value=5e-4)],
+                                    "description": "a description does not change a run"}))
+    other = tmp_path / "fmus"
+    other.mkdir()
+    for name in ("AgcPlant.fmu", "AdaptiveBacksteppingController.fmu"):
+        (other / name).write_bytes((fmus / name).read_bytes())
+    assert cli.main(["sweep", "--resume", str(out), "--fmus", str(other)]) == 0
+    capsys.readouterr()
+    (other / "AdaptiveBacksteppingController.fmu").write_bytes(
+        require_fmu(fmus, "PidController").read_bytes())
+    assert ("AdaptiveBacksteppingController.fmu is not the FMU the campaign ran"
+            in refusal("--fmus", str(other)))
+
+
+def test_bad_campaign_options_are_one_line(fmus, tmp_path, capsys):
+    for extra, expected in (
+            ([], "a new campaign needs --scenario, --controller, --samples"),
+            (["--scenario", "step-up", "--controller", CONTROLLER, "--samples", "0"],
+             "--samples 0: a campaign needs at least one sample"),
+            (["--scenario", "step-up", "--controller", CONTROLLER, "--samples", "2",
+              "--tls-cert", "x.pem"], "are for a tls:// --scheduler"),
+            (["--resume", str(tmp_path), "--output-dir", str(tmp_path / "x")],
+             "leave out --output-dir")):
+        assert cli.main(["sweep", "--fmus", str(fmus), *extra]) == 2
+        err = capsys.readouterr().err
+        assert expected in err and err.count("\n") == 1, err
+    with pytest.raises(CosimError, match="no such parameter"):
+        sweep.loop_campaign("step-up", CONTROLLER, 2, vary=["plant.F_cc=1:2"], fmu_dir=fmus)

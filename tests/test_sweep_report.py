@@ -5,7 +5,6 @@ percentiles, the worst samples first by missed targets, then settle time, then p
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import shlex
@@ -16,7 +15,6 @@ import pytest
 from orchestrator import cli
 from orchestrator.experiment.checks import parse_set
 from orchestrator.studies import sweep_report
-from orchestrator.studies.sweep_report import Progress, Table
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PARAMETERS = ["plant.F_c", "plant.m_c"]
@@ -226,69 +224,21 @@ def test_write_gives_json_without_infinities(tmp_path):
     assert sweep_report._json_value([math.nan, -math.inf, 1.5]) == [None, "-inf", 1.5]
 
 
-# ---- the table --------------------------------------------------------------------------------
-COLUMNS = ["sample", "plant.F_c", "status", "reason", "settle_time_s"]
+# ---- the campaign's table ---------------------------------------------------------------------
+def arrow(rows):
+    """``rows`` as a campaign's table is read back: typed columns, missing values null."""
+    pa = pytest.importorskip("pyarrow")
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    return pa.table({n: [r.get(n) for r in rows] for n in names})
 
 
-def read(path):
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def test_table_rows_are_on_disk_as_they_come(tmp_path):
-    path = tmp_path / "deep" / "samples.csv"
-    table = Table(path, COLUMNS)
-    assert read(path) == []  # (the header itself is not flushed before the first row)
-    rows = [{"sample": 2, "plant.F_c": 0.1 + 0.2, "status": "ok", "reason": "",
-             "settle_time_s": math.inf, "worker": 123},          # a column not in the table
-            {"sample": 0, "plant.F_c": 1 / 3, "status": "failed", "reason": "refused, x=1"},
-            {"sample": 1, "plant.F_c": 2500.0, "status": "ok", "reason": "",
-             "settle_time_s": 1.25}]
-    for n, row in enumerate(rows, 1):
-        table.add(row)
-        on_disk = read(path)  # before finish(): an interrupted sweep keeps them
-        assert len(on_disk) == n and list(on_disk[0]) == COLUMNS
-        assert [int(r["sample"]) for r in on_disk] == [r["sample"] for r in rows[:n]]
-        assert float(on_disk[-1]["plant.F_c"]) == row["plant.F_c"]  # repr: exact
-        assert on_disk[-1]["reason"] == row["reason"]
-    assert read(path)[0]["settle_time_s"] == "inf" and read(path)[1]["settle_time_s"] == ""
-    assert "worker" not in read(path)[0]
-    finished = table.finish()
-    assert [r["sample"] for r in finished] == [0, 1, 2]
-    on_disk = read(path)
-    assert [int(r["sample"]) for r in on_disk] == [0, 1, 2]
-    assert [float(r["plant.F_c"]) for r in on_disk] == [1 / 3, 2500.0, 0.1 + 0.2]
-    assert not path.with_suffix(".csv.tmp").exists()
-
-
-def test_table_writes_parquet_when_pyarrow_is_there(tmp_path):
-    pq = pytest.importorskip("pyarrow.parquet")
-    table = Table(tmp_path / "samples.csv", COLUMNS)
-    table.add({"sample": 1, "plant.F_c": 0.1 + 0.2, "status": "ok", "reason": "",
-               "settle_time_s": 1.5})
-    table.add({"sample": 0, "plant.F_c": 2.0, "status": "failed", "reason": "refused"})
-    table.finish()
-    data = pq.read_table(tmp_path / "samples.parquet").to_pydict()
-    assert list(data) == COLUMNS
-    assert data["sample"] == [0, 1] and data["plant.F_c"] == [2.0, 0.1 + 0.2]
-    assert data["settle_time_s"] == [None, 1.5] and data["status"] == ["failed", "ok"]
-
-
-# ---- progress ---------------------------------------------------------------------------------
-def test_progress_counts_and_draws_on_stderr(capsys):
-    bar = Progress(4, enabled=True, width=8)
-    bar.update({"status": "ok"})
-    bar.update({"status": "failed"})
-    bar.close()
-    err = capsys.readouterr().err
-    last = err.strip().split("\r")[-1]
-    assert last.startswith("[####....] 2/4 done, 1 failed, ")
-    assert "samples/s, ETA" in last and err.endswith("\n")
-    assert (bar.done, bar.failed) == (2, 1)
-    quiet = Progress(2, enabled=False)
-    quiet.update({"status": "failed"})
-    quiet.close()
-    assert capsys.readouterr().err == "" and quiet.failed == 1
+def test_the_summary_of_a_campaigns_table_is_the_summary_of_its_rows():
+    rows = sweep_rows()
+    from_rows = sweep_report.summarise(rows, PARAMETERS, METRICS, INFO)
+    from_table = sweep_report.summarise(arrow(rows), PARAMETERS, METRICS, INFO)
+    assert from_table == from_rows
+    assert [w["sample"] for w in from_table["worst"]] == [1, 10, 5, 2, 7]
+    assert from_table["failures"][0]["samples"] == [4, 8, 11]
 
 
 # ---- plots ------------------------------------------------------------------------------------
@@ -303,3 +253,6 @@ def test_plot_writes_pngs(tmp_path):
     # nothing ran: no figure
     assert sweep_report.plot([failed_row(0, "x")], PARAMETERS, metrics, tmp_path / "none") == []
     assert not (tmp_path / "none").exists()
+    # the campaign's table draws the same figures
+    again = sweep_report.plot(arrow(rows), PARAMETERS, metrics, tmp_path / "arrow")
+    assert [p.name for p in again] == [p.name for p in paths]

@@ -21,7 +21,6 @@ import ctypes
 import logging
 import os
 import sys
-import time as _time
 
 import numpy as np
 
@@ -94,7 +93,7 @@ def run(plan, jacobi: bool, progress: bool, loop: str | None = None) -> np.ndarr
     units = [_Unit(plan, name, jacobi) for name in plan.order]
     for unit in units:
         unit.read_initial_outputs(data)
-    bar = _ProgressBar(plan.n) if progress else None
+    bar = progress_bar(plan.n, enabled=True) if progress else None  # (System.run: on a terminal)
     (_compiled_loop if loop == "compiled" else _python_loop)(plan, units, data, jacobi, bar)
     if bar is not None:
         bar.close()
@@ -187,7 +186,7 @@ def _python_loop(plan, units, data, jacobi, bar) -> None:
             if n_out and get_real(c, out_vr, n_out, base + (k + 1) * row_bytes + out_off) > 1:
                 raise unit.failure(2, 2, t, h)
         if bar is not None and not k & (CHUNK - 1):
-            bar.update(k)
+            bar.update(k - bar.n)
 
 
 def _compiled_loop(plan, units, data, jacobi, bar) -> None:
@@ -210,7 +209,7 @@ def _compiled_loop(plan, units, data, jacobi, bar) -> None:
             end = min(stop, (k // CHUNK + 1) * CHUNK)
             _check(stepper.run(k, end), units, times, plan.h)
             if bar is not None and not end & (CHUNK - 1):
-                bar.update(end)
+                bar.update(end - bar.n)
             k = end
         if stop < n:  # the inputs of the step from t_stop, which the next chunk starts with
             _set_scenario_inputs(plan, units, stop, float(times[stop]))
@@ -222,25 +221,10 @@ def _check(result, units, times, h) -> None:
         raise units[index].failure(call, status, float(times[k]), h)
 
 
-class _ProgressBar:
-    """A one-line bar on stderr, drawn only once the run has taken more than a second."""
+def progress_bar(n: int, enabled: bool | None = None):
+    """The bar of a run of ``n`` steps on stderr (tqdm), drawn once the run has taken a second,
+    and only on a terminal unless ``enabled``; it leaves no line behind."""
+    from tqdm.auto import tqdm
 
-    def __init__(self, n: int, width: int = 30):
-        self.n, self.width, self.start, self.drawn = n, width, _time.perf_counter(), False
-
-    def update(self, k: int) -> None:
-        elapsed = _time.perf_counter() - self.start
-        if elapsed < 1.0:
-            return
-        done = k / self.n
-        eta = elapsed * (1 - done) / done if done > 0 else float("nan")
-        filled = int(self.width * done)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * done:5.1f} % "
-                         f"ETA {eta:4.1f} s")
-        sys.stderr.flush()
-        self.drawn = True
-
-    def close(self) -> None:
-        if self.drawn:
-            sys.stderr.write("\r" + " " * (self.width + 24) + "\r")
-            sys.stderr.flush()
+    return tqdm(total=n, unit="step", delay=1.0, leave=False, file=sys.stderr,
+                disable=None if enabled is None else not enabled, dynamic_ncols=True)

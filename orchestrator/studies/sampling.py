@@ -48,6 +48,10 @@ class Range:
     def __str__(self):
         return f"{self.name}={self.low:.6g}:{self.high:.6g}"
 
+    def exact(self) -> str:
+        """The range as ``--vary`` text that :func:`parse_range` reads back bit for bit."""
+        return f"{self.name}={self.low!r}:{self.high!r}"
+
 
 def _bound(text: str, nominal: float | None, name: str) -> float:
     text = text.strip()
@@ -124,11 +128,18 @@ def unit_samples(n: int, d: int, method: str, rng: np.random.Generator) -> np.nd
     raise CosimError(f"sampling {method!r} is not one of {', '.join(SAMPLINGS)}")
 
 
-def draw(ranges: list[Range], n: int, method: str = "lhs", seed: int | None = 0) -> list[dict]:
-    """``n`` parameter sets ``{name: value}`` within ``ranges``, reproducible from ``seed``."""
+def draw_array(ranges: list[Range], n: int, method: str = "lhs",
+               seed: int | None = 0) -> np.ndarray:
+    """``(n, len(ranges))`` values within ``ranges``, reproducible from ``seed``: row ``i`` is
+    sample ``i``, column ``j`` the parameter of ``ranges[j]``."""
     rng = np.random.default_rng(seed)
     unit = unit_samples(n, len(ranges), method, rng)
     low = np.array([r.low for r in ranges])
     span = np.array([r.high - r.low for r in ranges])
-    values = low + unit * span
+    return low + unit * span
+
+
+def draw(ranges: list[Range], n: int, method: str = "lhs", seed: int | None = 0) -> list[dict]:
+    """``n`` parameter sets ``{name: value}`` within ``ranges``, reproducible from ``seed``."""
+    values = draw_array(ranges, n, method, seed)
     return [{r.name: float(row[j]) for j, r in enumerate(ranges)} for row in values]

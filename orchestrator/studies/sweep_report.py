@@ -1,17 +1,15 @@
-"""The outputs of a sweep (:mod:`orchestrator.studies.sweep`): the table, the progress bar, the summary
+"""The outputs of a sweep of the loop (:mod:`orchestrator.studies.sweep`): the summary
 (percentiles, target fraction, failures, worst samples as command lines) and the plots.
 
-Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``): they do not
-care which worker ran a sample or in which order the rows completed.
+Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``), given as
+a list of dicts or as the campaign's ``pyarrow.Table``: they do not care which worker ran a
+sample or in which order the rows completed.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
-import sys
-import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -21,78 +19,56 @@ QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
 WORST = 5
 
 
-class Table:
-    """``samples.csv`` written row by row as samples complete, rewritten in order at the end."""
+class Columns:
+    """The columns of a sweep's rows, given as a list of row dicts or as the campaign's
+    ``pyarrow.Table``: numeric columns as float arrays (missing: NaN), whole rows only for the
+    few that the summary names (worst samples, examples of failures)."""
 
-    def __init__(self, path: Path, columns: list[str]):
-        self.path, self.columns, self.rows = Path(path), list(columns), []
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", newline="")
-        self._writer = csv.DictWriter(self._file, self.columns, extrasaction="ignore")
-        self._writer.writeheader()
+    def __init__(self, table):
+        self.table = table
+        self.n = len(table) if isinstance(table, list) else table.num_rows
+        self._cache: dict = {}
 
-    def add(self, row: dict) -> None:
-        self.rows.append(row)
-        self._writer.writerow(_csv_row(row))
-        self._file.flush()
+    def values(self, name) -> np.ndarray:
+        """Column ``name`` as a numpy array of objects (a list) or of its Arrow type."""
+        if name not in self._cache:
+            if isinstance(self.table, list):
+                column = np.empty(self.n, dtype=object)
+                column[:] = [r.get(name) for r in self.table]
+            elif name in self.table.column_names:
+                column = self.table[name].to_numpy(zero_copy_only=False)
+            else:
+                column = np.full(self.n, None, dtype=object)
+            self._cache[name] = column
+        return self._cache[name]
 
-    def finish(self) -> list[dict]:
-        """Close, rewrite sorted by sample, write Parquet if pyarrow is importable; the rows."""
-        self._file.close()
-        self.rows.sort(key=lambda r: r["sample"])
-        tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, self.columns, extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(_csv_row(r) for r in self.rows)
-        tmp.replace(self.path)
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            return self.rows
-        table = pa.table({c: [r.get(c) for r in self.rows] for c in self.columns})
-        pq.write_table(table, self.path.with_suffix(".parquet"))
-        return self.rows
+    def floats(self, name, bools: bool = False) -> np.ndarray:
+        """Column ``name`` as floats: a missing value or a text is NaN, and so is a boolean
+        unless ``bools`` (then 1.0 or 0.0)."""
+        column = self.values(name)
+        if column.dtype.kind == "f":
+            return column
+        if column.dtype.kind == "b":
+            return column.astype(float) if bools else np.full(len(column), math.nan)
+        return np.array([float(v) if isinstance(v, (int, float, np.number)) and (
+            bools or not isinstance(v, (bool, np.bool_))) else math.nan for v in column],
+            dtype=float)
 
+    def flags(self, name) -> np.ndarray:
+        """Column ``name`` as booleans (missing: False)."""
+        return np.array([bool(v) if v is not None else False for v in self.values(name)],
+                        dtype=bool)
 
-def _csv_row(row: dict) -> dict:
-    return {k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()}
+    def rows(self, indices) -> list[dict]:
+        indices = [int(i) for i in indices]
+        if isinstance(self.table, list):
+            return [self.table[i] for i in indices]
+        import pyarrow as pa
 
-
-class Progress:
-    """``[####....] 12/200 done, 1 failed, 3.4 samples/s, ETA 55 s`` on stderr (terminal only)."""
-
-    def __init__(self, n: int, enabled: bool | None = None, width: int = 30):
-        self.n, self.width, self.start, self.done, self.failed = n, width, time.perf_counter(), 0, 0
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-
-    def update(self, row: dict) -> None:
-        self.done += 1
-        self.failed += row.get("status") != "ok"
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        rate = self.done / elapsed if elapsed > 0 else math.nan
-        eta = (self.n - self.done) / rate if rate > 0 else math.nan
-        filled = int(self.width * self.done / self.n)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.n} "
-                         f"done, {self.failed} failed, {rate:.2f} samples/s, ETA {eta:.0f} s ")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        return self.table.take(pa.array(indices, type=pa.int64())).to_pylist()
 
 
 # ---- summary ------------------------------------------------------------------------------------
-def _numeric(rows, name) -> np.ndarray:
-    values = [r.get(name) for r in rows if r.get("status") == "ok"]
-    return np.array([float(v) for v in values if isinstance(v, (int, float))
-                     and not isinstance(v, bool) and not math.isnan(v)])
-
-
 def percentiles(values: np.ndarray) -> dict:
     """Nearest-rank quantiles (observed values, so an ``inf`` settle time stays ``inf``)."""
     if not values.size:
@@ -121,38 +97,46 @@ def command_line(row: dict, parameters, info: dict) -> str:
     return " ".join(words)
 
 
-def _badness(row):
-    settle = row.get("settle_time_s", math.inf)
-    return (bool(row.get("meets_targets")), -settle, -row.get("peak_abs_e_m", math.inf))
-
-
-def summarise(rows: list[dict], parameters, metrics, info: dict) -> dict:
+def summarise(table, parameters, metrics, info: dict) -> dict:
     """The summary of a sweep: counts, percentiles, target fraction, failures, worst samples."""
-    ok = [r for r in rows if r.get("status") == "ok"]
-    failed = [r for r in rows if r.get("status") != "ok"]
-    meets = sum(bool(r.get("meets_targets")) for r in ok)
-    reasons = defaultdict(list)
-    for r in failed:  # group by the reason with its numbers blanked
-        reasons[re.sub(r"[-+]?\d[\d.eE+-]*", "#", str(r.get("reason", "")))].append(r["sample"])
-    worst = sorted(ok, key=_badness)[:WORST]
+    cols = Columns(table)
+    ok = cols.values("status") == "ok"
+    ok_at, failed_at = np.flatnonzero(ok), np.flatnonzero(~ok)
+    meets = int(np.sum(cols.flags("meets_targets") & ok))
+    samples = cols.values("sample")
+    reasons = defaultdict(list)  # grouped by the reason with its numbers blanked
+    for i, reason in zip(failed_at, cols.values("reason")[failed_at]):
+        reasons[re.sub(r"[-+]?\d[\d.eE+-]*", "#", str(reason or ""))].append(i)
+    # the worst first: missed targets, then the latest settle time, then the largest peak |e|
+    settle = np.nan_to_num(cols.floats("settle_time_s")[ok_at], nan=math.inf)
+    peak = np.nan_to_num(cols.floats("peak_abs_e_m")[ok_at], nan=math.inf)
+    order = np.lexsort((-peak, -settle, cols.flags("meets_targets")[ok_at]))
+    worst = cols.rows(ok_at[order[:WORST]])
     numeric = [m for m in metrics if m not in ("limit_cycle", "meets_targets")]
+    groups = sorted(reasons.items(), key=lambda kv: -len(kv[1]))  # the most frequent first
+    examples = cols.rows([ids[0] for _, ids in groups])
+    n = cols.n
     return {
         **info,
-        "finished": len(rows), "ok": len(ok), "failed": len(failed),
+        "finished": n, "ok": len(ok_at), "failed": len(failed_at),
         "meets_targets": meets,
-        "fraction_meeting_targets": meets / len(rows) if rows else math.nan,
-        "fraction_meeting_targets_of_ok": meets / len(ok) if ok else math.nan,
-        "limit_cycles": sum(bool(r.get("limit_cycle")) for r in ok),
-        "percentiles": {m: percentiles(_numeric(rows, m)) for m in numeric},
-        "failures": [{"reason": reason, "count": len(ids), "samples": ids[:20],
-                      "example": next(r["reason"] for r in failed if r["sample"] == ids[0]),
-                      "command": command_line(next(r for r in failed if r["sample"] == ids[0]),
-                                              parameters, info)}
-                     for reason, ids in sorted(reasons.items(), key=lambda kv: -len(kv[1]))],
+        "fraction_meeting_targets": meets / n if n else math.nan,
+        "fraction_meeting_targets_of_ok": meets / len(ok_at) if len(ok_at) else math.nan,
+        "limit_cycles": int(np.sum(cols.flags("limit_cycle") & ok)),
+        "percentiles": {m: percentiles(_finite_or_inf(cols.floats(m)[ok_at])) for m in numeric},
+        "failures": [{"reason": key, "count": len(ids),
+                      "samples": [int(samples[i]) for i in ids[:20]],
+                      "example": example["reason"],
+                      "command": command_line(example, parameters, info)}
+                     for (key, ids), example in zip(groups, examples)],
         "worst": [{"sample": r["sample"], **{p: r[p] for p in parameters},
                    **{m: r.get(m) for m in metrics}, "command": command_line(r, parameters, info)}
                   for r in worst],
     }
+
+
+def _finite_or_inf(values: np.ndarray) -> np.ndarray:
+    return values[~np.isnan(values)]
 
 
 def headline(summary: dict) -> str:
@@ -198,44 +182,45 @@ def to_markdown(summary: dict) -> str:
 
 
 # ---- plots --------------------------------------------------------------------------------------
-def plot(rows: list[dict], parameters, metrics, out: Path) -> list[Path]:
+def plot(table, parameters, metrics, out: Path) -> list[Path]:
     """``hist.png`` (peak |e|, settle time) and one ``scatter-<metric>.png`` per metric."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [r for r in rows if r.get("status") == "ok"]
-    if not ok:
+    cols = Columns(table)
+    ok = np.flatnonzero(cols.values("status") == "ok")
+    if not len(ok):
         return []
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    finite = [r["settle_time_s"] for r in ok if math.isfinite(r.get("settle_time_s", math.inf))]
-    never_at = 1.05 * max(finite) if finite else 1.0  # where 'never settled' is drawn
+    settle = cols.floats("settle_time_s")[ok]
+    finite = settle[np.isfinite(settle)]
+    never_at = 1.05 * finite.max() if len(finite) else 1.0  # where 'never settled' is drawn
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
-    a.hist([1e6 * r["peak_abs_e_m"] for r in ok], bins=30, color="tab:blue")
+    a.hist(1e6 * cols.floats("peak_abs_e_m")[ok], bins=30, color="tab:blue")
     a.set_xlabel("peak |e| [um]")
     a.set_ylabel("samples")
-    settle = [r["settle_time_s"] for r in ok]
-    never = sum(not math.isfinite(s) for s in settle)
-    b.hist([s for s in settle if math.isfinite(s)], bins=30, color="tab:green")
-    b.set_xlabel(f"settle time to |e| < 1 um [s] ({never} never settled)")
+    b.hist(finite, bins=30, color="tab:green")
+    b.set_xlabel(f"settle time to |e| < 1 um [s] ({int(np.sum(~np.isfinite(settle)))} never "
+                 "settled)")
     for ax in (a, b):
         ax.grid(True, alpha=0.3)
     paths.append(out / "hist.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
-    colour = ["tab:green" if r.get("meets_targets") else "tab:red" for r in ok]
-    cols = min(5, len(parameters)) or 1
-    rows_n = math.ceil(len(parameters) / cols) or 1
+    colour = np.where(cols.flags("meets_targets")[ok], "tab:green", "tab:red")
+    n_cols = min(5, len(parameters)) or 1
+    n_rows = math.ceil(len(parameters) / n_cols) or 1
     for m in metrics:  # plain layout and few ticks: constrained layout costs 4x the drawing
-        y = np.array([float(r.get(m, math.nan)) for r in ok])
+        y = cols.floats(m, bools=True)[ok]
         y = np.where(np.isinf(y), never_at if m == "settle_time_s" else np.nan, y)
-        fig, axes = plt.subplots(rows_n, cols, figsize=(2.6 * cols, 2.2 * rows_n + 0.4),
+        fig, axes = plt.subplots(n_rows, n_cols, figsize=(2.6 * n_cols, 2.2 * n_rows + 0.4),
                                  squeeze=False, sharey=True)
         fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.9, wspace=0.1, hspace=0.45)
         for ax, p in zip(axes.flat, parameters):
-            ax.scatter([r[p] for r in ok], y, s=6, c=colour)
+            ax.scatter(cols.floats(p)[ok], y, s=6, c=colour)
             ax.set_title(p, fontsize=8)
             ax.locator_params(nbins=3)
             ax.tick_params(labelsize=7)
@@ -248,12 +233,12 @@ def plot(rows: list[dict], parameters, metrics, out: Path) -> list[Path]:
     return paths
 
 
-def write(summary: dict, rows, parameters, out: Path, plots: bool = True) -> list[Path]:
+def write(summary: dict, table, parameters, out: Path, plots: bool = True) -> list[Path]:
     """Write summary.json, summary.md and (with ``plots``) the figures; the figures written."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(_json_value(summary), indent=2) + "\n")
     (out / "summary.md").write_text(to_markdown(summary))
     if plots:
-        return plot(rows, parameters, list(summary["percentiles"]) + ["limit_cycle"], out)
+        return plot(table, parameters, list(summary["percentiles"]) + ["limit_cycle"], out)
     return []
