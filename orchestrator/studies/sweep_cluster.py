@@ -107,7 +107,8 @@ def connect(address: str, tls: Tls = Tls(), timeout: float | None = None):
 
     chosen = security(address, tls)
     try:
-        return Client(address, security=chosen, timeout=timeout)
+        return Client(address, security=chosen,
+                      **({"timeout": timeout} if timeout is not None else {}))
     except (OSError, TimeoutError, ValueError) as error:
         hint = (" (are the certificates signed by the cluster's CA?)"
                 if protocol_and_host(address)[0] in SECURE else "")

@@ -163,10 +163,14 @@ class Store:
         return True
 
     def close(self) -> None:
+        """Close the journal and let the folder go (another client may resume it)."""
         if self._fd is not None:
             os.fsync(self._fd)
             os.close(self._fd)
             self._fd = None
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     # ---- the table ----------------------------------------------------------------------
     def finish(self):
@@ -174,6 +178,7 @@ class Store:
         atomically; the sorted table (a ``pyarrow.Table``)."""
         pa = _arrow()
         self.close()
+        lock = _Lock(self.folder / LOCK)
         try:
             table = read_journal(self.folder / JOURNAL, self.kinds)
             order = np.argsort(table["sample"].to_numpy(), kind="stable")
@@ -183,7 +188,7 @@ class Store:
             pa.parquet.write_table(table, sink)
             write_atomically(self.folder / PARQUET, sink.getvalue().to_pybytes())
         finally:
-            self._lock.close()
+            lock.close()
         return table
 
 
