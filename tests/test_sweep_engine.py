@@ -25,13 +25,14 @@ import pytest
 
 from conftest import ROOT, require_fmu
 from orchestrator import cli
+from orchestrator.master.fmi import CosimError
 from orchestrator.studies import sweep, sweep_engine
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 CONTROLLER = "adaptive"
 #: what says where and how long a sample ran, not what it gave
-TIMING = ("worker", "wall_s")
+TIMING = ("worker", "wall_s", "cpu_s")
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +172,23 @@ def test_a_rebuilt_fmu_keeps_its_content_digest(fmus):
     assert sweep_engine.content_digest(rewritten(new_guid)) == digest
     assert rewritten(new_guid) != original
     assert sweep_engine.content_digest(rewritten(new_default)) != digest
+
+
+def test_workers_without_the_campaigns_code_are_refused_before_any_sample():
+    class Client:
+        def __init__(self, answers):
+            self.answers = answers
+
+        def run(self, function, on_error):
+            assert function is sweep_engine.code_version and on_error == "return"
+            return self.answers
+
+    mine = sweep_engine.code_version()
+    sweep_engine.check_workers(Client({"tls://10.0.0.5:1": mine}))
+    with pytest.raises(CosimError, match=r"worker tls://10.0.0.5:1 cannot run the campaign's "
+                                         r"code \(ModuleNotFoundError: .*orchestrator.*\): "
+                                         r"install agc-cosim\[sweep\]"):
+        sweep_engine.check_workers(Client({"tls://10.0.0.5:1": ModuleNotFoundError(
+            "No module named 'orchestrator'")}))
+    with pytest.raises(CosimError, match="runs agc-cosim 0.0.1, this client"):
+        sweep_engine.check_workers(Client({"tls://10.0.0.5:1": "0.0.1"}))

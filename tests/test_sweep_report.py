@@ -204,11 +204,14 @@ def test_markdown_has_every_metric_the_headline_and_the_commands():
     assert "- 3 x --set plant.m_c=-1.0: value -1.0 refused (samples [4, 8, 11]):" in md
 
 
-def test_headline_says_interrupted():
+def test_headline_says_interrupted_and_resumed():
     s = sweep_report.summarise(sweep_rows()[:3], PARAMETERS, METRICS,
                                dict(INFO, interrupted=True))
     assert sweep_report.headline(s).endswith(" (interrupted)")
     assert sweep_report.headline(s).startswith("3 of 14 samples finished")
+    s = sweep_report.summarise(sweep_rows(), PARAMETERS, METRICS,
+                               dict(INFO, resumed_with=9, ran_now=5))
+    assert sweep_report.headline(s).endswith("% of all (9 from before the resume, 5 now)")
 
 
 def test_write_gives_json_without_infinities(tmp_path):

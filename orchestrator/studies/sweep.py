@@ -10,8 +10,8 @@ resume, faults) and writes into ``--output-dir``:
   sampling), which ``--resume DIR`` checks before it runs the samples still missing;
 * ``samples.csv`` and ``samples.parquet``: one row per sample, its parameters, status and
   failure reason, every metric of :mod:`orchestrator.experiment.metrics`, ``limit_cycle`` and
-  ``meets_targets``, where (``worker``) and how long (``wall_s``) it ran. Rows are appended as
-  they finish; at the end the table is in sample order;
+  ``meets_targets``, where (``worker``) and how long (``wall_s``, ``cpu_s``) it ran. Rows are
+  appended as they finish; at the end the table is in sample order;
 * ``summary.json`` and ``summary.md``: percentiles of each metric, the fraction of samples that
   meet the control targets, the failures by reason and the worst samples, each as a ready
   ``agc-cosim run ... --set`` command line; ``hist.png`` and ``scatter-<metric>.png``.

@@ -47,7 +47,8 @@ from orchestrator.studies.sweep_store import Store
 log = logging.getLogger(__name__)
 
 #: columns every row gets from the engine, after the study's own: where and how long it ran
-TIMING_COLUMNS = {"worker": "str", "wall_s": "float"}
+#: (wall_s against cpu_s, the sample thread's CPU time, tells a worker that waits for a core)
+TIMING_COLUMNS = {"worker": "str", "wall_s": "float", "cpu_s": "float"}
 #: samples submitted per worker thread ahead of the results (keeps every worker busy)
 WINDOW_PER_THREAD = 3
 #: how often the window follows the number of workers (an adaptive cluster grows), seconds
@@ -147,10 +148,15 @@ def fmu_plugin(fmus: dict, ignore_interrupt: bool):
             sweep_engine.FOLDERS[self.digest] = folder
 
         def teardown(self, worker):
+            import shutil
+
             from orchestrator.studies import sweep_engine
 
             for hook in sweep_engine.TEARDOWN:
                 hook()
+            folder = sweep_engine.FOLDERS.pop(self.digest, None)
+            if folder is not None:
+                shutil.rmtree(folder, ignore_errors=True)
 
     return CampaignFmus()
 
@@ -158,7 +164,7 @@ def fmu_plugin(fmus: dict, ignore_interrupt: bool):
 def run_task(task, index: int, values: dict, job, digest: str) -> dict:
     """Run ``task`` for sample ``index`` in a worker; the row, with where and how long it ran.
     Never raises: an exception of the task is the row's ``status = "failed"`` and reason."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     try:
         folder = FOLDERS.get(digest)
         if folder is None:
@@ -169,7 +175,32 @@ def run_task(task, index: int, values: dict, job, digest: str) -> dict:
         row = failed_row(index, values, f"{type(error).__name__}: {error}")
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     row["wall_s"] = time.perf_counter() - start
+    row["cpu_s"] = time.thread_time() - cpu
     return row
+
+
+def code_version() -> str:
+    """The version of agc-cosim this process runs (the workers must run the client's)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("agc-cosim")
+    except PackageNotFoundError:  # a source tree on sys.path
+        return "(not installed)"
+
+
+def check_workers(client) -> None:
+    """A CosimError of one line if a worker cannot run the campaign's code, or runs another
+    version of it (its rows would not be this client's)."""
+    mine = code_version()
+    for worker, theirs in client.run(code_version, on_error="return").items():
+        if isinstance(theirs, BaseException):
+            raise CosimError(f"worker {worker} cannot run the campaign's code "
+                             f"({type(theirs).__name__}: {theirs}): install agc-cosim[sweep] "
+                             "in the workers' environment")
+        if theirs != mine:
+            raise CosimError(f"worker {worker} runs agc-cosim {theirs}, this client {mine}: "
+                             "install the same version on every worker")
 
 
 def failed_row(index: int, values: dict, reason: str) -> dict:
@@ -267,6 +298,7 @@ def execute(client, campaign: Campaign, store, progress: bool | None = None) -> 
     from distributed.client import FutureCancelledError
 
     local = getattr(client, "cluster", None) is not None
+    check_workers(client)
     plugin = fmu_plugin(campaign.fmus, ignore_interrupt=local)
     client.register_plugin(plugin, name=plugin.name)
     todo = list(np.flatnonzero(~store.done)[::-1])  # popped from the end: in sample order

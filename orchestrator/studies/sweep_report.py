@@ -144,6 +144,9 @@ def headline(summary: dict) -> str:
             f"{summary['ok']} ran, {summary['failed']} failed; {summary['meets_targets']} meet "
             f"the targets (|e| < 1 um by {summary['settle_by_s']:g} s, no limit cycle): "
             f"{100 * summary['fraction_meeting_targets']:.1f} % of all")
+    if summary.get("resumed_with"):
+        text += (f" ({summary['resumed_with']} from before the resume, "
+                 f"{summary.get('ran_now', 0)} now)")
     return text + (" (interrupted)" if summary.get("interrupted") else "")
 
 
