@@ -19,7 +19,8 @@ local cluster on TLS.
    one's.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--fmus DIR] [--samples 32] [--repeats 3]
-[--scale 1000]`` (about 2 minutes here; ``--scale 0`` skips part 2).
+[--scale 1000]`` (8 minutes here at a load average of 5 to 12 from other work; ``--scale 0``
+skips part 2: 1.5 minutes).
 """
 from __future__ import annotations
 

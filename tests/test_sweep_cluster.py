@@ -137,3 +137,23 @@ def test_certificates_are_for_tls_schedulers_only(tmp_path):
         sweep_cluster.security("tcp://127.0.0.1:1", Tls(cert=tmp_path / "c.pem"))
     assert sweep_cluster.protocol_and_host("tls://[::1]:8786") == ("tls", "::1")
     assert sweep_cluster.protocol_and_host("host.example:8786") == ("tcp", "host.example")
+
+
+def test_no_scheduler_there_is_one_line_and_leaves_no_campaign(fmu_dir, tmp_path, capsys):
+    import socket
+
+    import dask
+
+    with socket.socket() as s:  # a loopback port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    command = ["sweep", "--scenario", "step-up", "--controller", "adaptive", "--samples", "2",
+               "--fmus", str(fmu_dir), "--scheduler", f"tcp://127.0.0.1:{port}",
+               "--output-dir", str(tmp_path / "c")]
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        for _ in range(2):  # and the same command again: not "holds a campaign already"
+            assert cli.main(command) == 2
+            err = capsys.readouterr().err
+            assert err.startswith(f"agc-cosim: error: cannot reach the Dask scheduler at "
+                                  f"tcp://127.0.0.1:{port}: ") and err.count("\n") == 1, err
+    assert list((tmp_path / "c").iterdir()) == []

@@ -190,3 +190,15 @@ def test_encoding_reads_back_exactly():
     assert sweep_store.encode(np.float64(1 / 3)) == repr(1 / 3)
     assert (sweep_store.encode(True), sweep_store.encode(np.bool_(False))) == ("True", "False")
     assert sweep_store.encode(None) == "" and sweep_store.encode(7) == "7"
+
+
+def test_a_campaign_that_could_not_start_leaves_nothing(tmp_path):
+    store = Store.create(tmp_path, manifest())
+    store.discard()
+    assert list(tmp_path.iterdir()) == []
+    store = Store.create(tmp_path, manifest())  # the same command again
+    store.add(row(0))
+    with pytest.raises(CosimError, match="never discarded"):
+        store.discard()
+    store.finish()
+    assert (tmp_path / MANIFEST).is_file()

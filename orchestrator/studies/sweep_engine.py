@@ -267,6 +267,10 @@ def run(campaign: Campaign, folder: Path, *, resume: bool = False, overwrite: bo
         interrupted = True
     except Lost as error:
         lost = str(error)
+    except Exception:
+        if not resume and not store.done.any():  # (no scheduler, workers refused): the same
+            store.discard()                     # command may simply be run again
+        raise
     finally:
         wall = time.perf_counter() - start
         store.close()
@@ -293,8 +297,7 @@ def execute(client, campaign: Campaign, store, progress: bool | None = None) -> 
     """Run every sample of ``campaign`` that has no row in ``store`` (a :class:`Store` or
     :class:`Rows`: ``done`` and ``add(row)``) on ``client``'s cluster, a window at a time, each
     row into ``store`` as it comes."""
-    from distributed import as_completed
-    from distributed import KilledWorker
+    from distributed import KilledWorker, as_completed
     from distributed.client import FutureCancelledError
 
     local = getattr(client, "cluster", None) is not None

@@ -172,6 +172,15 @@ class Store:
             self._lock.close()
             self._lock = None
 
+    def discard(self) -> None:
+        """Remove a campaign that has no row yet (it could not start): its folder is as if it
+        had never been."""
+        if self.done.any():
+            raise CosimError(f"{self.folder}: a campaign with rows is never discarded")
+        self.close()
+        for name in (MANIFEST, JOURNAL, LOCK):
+            (self.folder / name).unlink(missing_ok=True)
+
     # ---- the table ----------------------------------------------------------------------
     def finish(self):
         """Close the journal, rewrite it in sample order and write ``samples.parquet``, each
