@@ -1,5 +1,5 @@
-"""Campaigns that survive faults (orchestrator/studies/sweep_engine.py), on a local cluster of 2
-worker processes over TCP on the loopback, with one retry allowed a sample
+"""Campaigns that survive faults (orchestrator/studies/sweep_engine.py), on the local cluster of
+a campaign, 2 worker processes, over TCP on the loopback, with one retry allowed a sample
 (``distributed.scheduler.allowed-failures = 1``):
 
 * a worker killed (SIGKILL) during a sample: the sample runs again on another worker, its row
@@ -26,7 +26,7 @@ import pytest
 from conftest import ROOT, require_fmu
 from orchestrator import cli
 from orchestrator.master.fmi import CosimError
-from orchestrator.studies import sweep, sweep_engine
+from orchestrator.studies import sweep, sweep_cluster, sweep_engine
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
@@ -37,16 +37,13 @@ TIMING = ("worker", "wall_s", "cpu_s")
 
 @pytest.fixture(scope="module")
 def client():
+    """The local cluster of a campaign (a worker holds only the sample it runs), over TCP."""
     import cloudpickle
     import dask
-    from distributed import Client, LocalCluster
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the tasks defined here
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40,
-                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-    client = Client(cluster)
+        client, cluster = sweep_cluster.local(2, encrypt=False)
     yield client
     client.close()
     cluster.close()

@@ -27,6 +27,11 @@ from orchestrator.master.fmi import CosimError
 
 #: protocols whose connections are encrypted and authenticated
 SECURE = ("tls", "wss")
+#: tasks a scheduler gives a worker thread at a time (``distributed.scheduler.worker-saturation``):
+#: 1.0, only the sample it runs. A worker that dies is then charged with that sample alone --
+#: Dask counts a death against every task the worker held, and gives up on a task after
+#: ``allowed-failures`` such deaths -- for the cost of one round trip between two samples.
+SATURATION = 1.0
 
 
 @dataclass(frozen=True)
@@ -121,6 +126,7 @@ def local(workers: int | None, encrypt: bool | None = None):
     one per core), one thread each -- every FMU in a process shares its one interpreter lock,
     so threads would not run in parallel. TLS with an in-memory certificate when ``encrypt``
     (default: when the ``cryptography`` package is importable)."""
+    import dask
     from distributed import Client, LocalCluster, Security
 
     if encrypt is None:
@@ -133,9 +139,11 @@ def local(workers: int | None, encrypt: bool | None = None):
     options = dict(protocol="tls", security=Security.temporary()) if encrypt else {}
     # no dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port, not
     # on 8787, which the first cluster of the machine takes
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None, silence_logs=logging.ERROR,
-                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, **options)
+    with dask.config.set({"distributed.scheduler.worker-saturation": SATURATION}):
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, **options)
     return Client(cluster, security=options.get("security")), cluster
 
 
