@@ -142,6 +142,7 @@ def test_the_mill_report_on_a_short_coil(stand_fmus, short_coil, tmp_path, monke
     monkeypatch.setattr(mill_report, "SEEDS", (1,))
     short = coil.load(short_coil)
     monkeypatch.setattr(mill_report, "NOISE_FROM", 1.0)
+    monkeypatch.setattr(mill_report, "NOISE_STOP", 3.0)
     report = mill_report.generate(stand_fmus, tmp_path / "mill.md", jobs=1, coils=[short])
     text = (tmp_path / "mill.md").read_text()
     for fragment in ("## short", "| monitor, adaptive |", "| monitor, pid |", "| force |",

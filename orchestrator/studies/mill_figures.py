@@ -24,7 +24,7 @@ def _transfer(noise, response, dt: float):
     spectra (``response`` driven by ``noise`` alone)."""
     from scipy.signal import welch
 
-    n = min(len(noise), 4096)
+    n = max(16, min(len(noise) // 6, 8192))   # about a dozen averaged segments
     f, p_n = welch(noise, fs=1.0 / dt, nperseg=n)
     _, p_r = welch(response, fs=1.0 / dt, nperseg=n)
     keep = (f > 0) & (p_n > 0)

@@ -35,6 +35,7 @@ NOISE_CASES = {
     "all": {"plant": dict(plant_sensors.SENSOR_SETS["realistic"]), "stand": dict(_REAL)},
 }
 NOISE_FROM = 6.0   # the noise-transfer window starts once the monitor has learnt [s]
+NOISE_STOP = 60.0  # and runs this long on the quiet coil at its first speed and target [s]
 
 
 def worst(rows: list[dict]) -> dict:
@@ -50,12 +51,20 @@ def coil_cases(coil) -> list[Case]:
     cases += [Case(real, "force", mill.Options(seed=s)) for s in SEEDS]
     cases += [Case(real, "monitor", mill.Options(controller=c, seed=s), quiet=True)
               for c in CONTROLLERS for s in SEEDS]
+    cases += [Case(coil.with_options(sensors="ideal"), "monitor", mill.Options(controller=c),
+                   quiet=True) for c in CONTROLLERS]
     return cases
+
+
+def noise_coil(coil):
+    """``coil`` without disturbances, at its first speed and target for :data:`NOISE_STOP`."""
+    return replace(coil.quiet(), stop_time=NOISE_STOP, target=coil.target[:1],
+                   speed=coil.speed[:1], t_settle=NOISE_FROM, sensors="ideal")
 
 
 def noise_cases(coil) -> list[Case]:
     """The quiet coil in the monitor mode, each sensor alone (seed 1), both controllers."""
-    return [Case(coil.quiet(), "monitor", mill.Options(controller=c, sets=sets, seed=1),
+    return [Case(noise_coil(coil), "monitor", mill.Options(controller=c, sets=sets, seed=1),
                  extra={"label": label})
             for c in CONTROLLERS for label, sets in NOISE_CASES.items()]
 
@@ -84,7 +93,9 @@ def coil_section(coil, results: list[dict], figures: Path) -> tuple[list[str], d
         for c in CONTROLLERS:
             table[f"{mode}, {c}"] = worst([o["metrics"] for o in by[(mode, c, False)]])
     table["force"] = worst([o["metrics"] for o in by[("force", "force", False)]])
-    steps = {c: [o["step"] for o in by[("monitor", c, True)]] for c in CONTROLLERS}
+    steps = {c: [o["step"] for o in by[("monitor", c, True)][:len(SEEDS)]]
+             for c in CONTROLLERS}
+    ideal = {c: by[("monitor", c, True)][len(SEEDS)]["step"] for c in CONTROLLERS}
     seed1 = {f"{mode}, {c}": by[(mode, c, False)][0]["columns"]
              for mode, c in (("position", "adaptive"), ("monitor", "adaptive"),
                              ("monitor", "pid"))}
@@ -97,16 +108,21 @@ def coil_section(coil, results: list[dict], figures: Path) -> tuple[list[str], d
              f"{', '.join(map(str, SEEDS))} in every column.", "",
              markdown(table, "mode, position controller"),
              f"![{coil.name}](figures/{figure.name})", "",
-             "Thickness-target change on the same coil without disturbances, monitor AGC "
-             f"(limit: two transport delays + 0.3 s; within 0.1 um of the new target, of the "
-             f"thickness averaged over {mill.STEP_AVERAGE:g} s of strip, and, in brackets, of "
-             "the thickness itself; worst of the seeds):", "",
-             "| position controller | settled after [s] | limit [s] | overshoot [um] |",
-             "|---|---|---|---|"]
+             "Thickness-target change on the same coil without disturbances, monitor AGC. The "
+             "loop's own settling (ideal sensors: within 0.1 um of the new target for good) "
+             "against the limit of two transport delays + 0.3 s; with realistic sensors the "
+             "exit thickness keeps the noise the sensors leave (the noise transfer below), so "
+             "what counts is what is left from the limit on: the mean deviation of the "
+             f"thickness averaged over {mill.STEP_AVERAGE:g} s of strip, and its spread against "
+             "the same length before the change (worst of the seeds):", "",
+             "| position controller | settled, ideal sensors [s] | limit [s] | overshoot [um] "
+             "| realistic: mean dev. after the limit [um] | spread after / before [um RMS] |",
+             "|---|---|---|---|---|---|"]
     for c in CONTROLLERS:
-        m = {k: max(step[k] for step in steps[c]) for k in steps[c][0]}
-        lines.append(f"| {c} | {_seconds(m['settle_avg_s'])} ({_seconds(m['settle_s'])}) | "
-                     f"{m['limit_s']:.2f} | {m['overshoot_um']:.3f} |")
+        m = {k: max((step[k] for step in steps[c]), key=abs) for k in steps[c][0]}
+        lines.append(f"| {c} | {_seconds(ideal[c]['settle_s'])} | {ideal[c]['limit_s']:.2f} | "
+                     f"{m['overshoot_um']:.3f} | {m['mean_after_um']:.3f} | "
+                     f"{m['rms_after_um']:.3f} / {m['rms_before_um']:.3f} |")
     lines.append("")
     track = {c: table[f"monitor, {c}"]["track_rms_um"] for c in CONTROLLERS}
     ratio = {c: table[f"monitor, {c}"]["h_2sigma_um"] / table[f"position, {c}"]["h_2sigma_um"]
@@ -115,7 +131,8 @@ def coil_section(coil, results: list[dict], figures: Path) -> tuple[list[str], d
               f"{track['adaptive']:.3f} um RMS, the PID to {track['pid']:.3f} um; the exit "
               f"thickness 2 sigma is {ratio['adaptive']:.2f} of position-only with the adaptive "
               f"controller, {ratio['pid']:.2f} with the PID.", ""]
-    summary = {"table": table, "steps": steps, "track_rms_um": track, "ratio": ratio}
+    summary = {"table": table, "steps": steps, "ideal_steps": ideal, "track_rms_um": track,
+               "ratio": ratio}
     return lines, summary
 
 
@@ -131,27 +148,31 @@ def noise_section(coil, results: list[dict], figures: Path) -> tuple[list[str], 
     columns = {}
     for case, out in zip(cases, results):
         t = out["columns"]["time"]
-        inside = (t >= NOISE_FROM) & (t < coil.t_change)
+        inside = t >= NOISE_FROM
         h = out["columns"]["stand.h"][inside] - coil.h_target
         spread[(case.options.controller, case.extra["label"])] = 2e6 * float(np.std(h))
         columns[(case.options.controller, case.extra["label"])] = out["columns"]
-    figure, gains = mill_figures.noise_transfer(columns, coil, NOISE_FROM,
+    figure, gains = mill_figures.noise_transfer(columns, noise_coil(coil), NOISE_FROM,
                                                 figures / "mill-noise-transfer.png")
     lines = ["## Noise transfer: what the sensors put into the gap", "",
-             f"{coil.name} without disturbances, monitor AGC, from {NOISE_FROM:g} s (the "
-             "monitor has learnt the springback by then) to the target change: the spread of "
-             "the exit thickness with each sensor alone at its realistic values (seed 1).", "",
+             f"{coil.name} without disturbances at its first speed and target, monitor AGC, "
+             f"from {NOISE_FROM:g} s (the monitor has learnt the springback by then) to "
+             f"{NOISE_STOP:g} s: the spread of the exit thickness with each sensor alone at its "
+             "realistic values (seed 1).", "",
              "| sensors | " + " | ".join(f"h dev. 2 sigma, {c} [um]" for c in CONTROLLERS) + " |",
              "|---|" + "---|" * len(CONTROLLERS)]
     for label in NOISE_CASES:
         lines.append(f"| {label} | " + " | ".join(f"{spread[(c, label)]:.3f}"
                                                    for c in CONTROLLERS) + " |")
     lines += ["", f"![noise transfer](figures/{figure.name})", "",
-              "The gauge's and the load cell's noise reach the gap attenuated at every "
-              "frequency: the largest gain from the gauge's noise to the exit thickness is "
-              f"{gains['thickness gauge']:.2f}, from the load cell's (through the gaugemeter, F/M) "
-              f"{gains['load cell']:.2f} (adaptive controller; the figure). Neither loop "
-              "amplifies them; what passes is the part below the gauge loop's bandwidth.", ""]
+              "The gain from each sensor's noise to the exit thickness (adaptive controller; "
+              "the ideal run's thickness taken off, Welch spectra). The load cell's error passes "
+              "on in full below the gaugemeter loop's bandwidth (a gaugemeter cannot tell a "
+              "force reading's error from a change of the gap), with a largest gain of "
+              f"{gains['load cell']:.2f}, and is attenuated above it; the gauge's noise reaches "
+              "the gap only through the monitor's slow estimates, with a largest gain of "
+              f"{gains['thickness gauge']:.2f} at the lowest frequencies and a fall of two "
+              "decades by 10 Hz. Neither loop amplifies a sensor's noise beyond that.", ""]
     return lines, {"spread": spread, "gains": gains}
 
 
