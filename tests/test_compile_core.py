@@ -228,6 +228,77 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
     assert not [n for n in bundled if n.startswith("physics") and n.endswith(".so")]
 
 
+@pytest.fixture
+def compiler_runs(monkeypatch):
+    """The module lists of every compiler run from now on, with an empty cache and only a few
+    small modules compiled (a whole core takes a minute; the bookkeeping is the same)."""
+    runs = []
+    real = compile_core._run_compiler
+
+    def spy(work, names):
+        runs.append(list(names))
+        return real(work, names)
+
+    monkeypatch.setattr(compile_core, "_CACHE", {})
+    monkeypatch.setattr(compile_core, "_run_compiler", spy)
+    monkeypatch.setattr(compile_core, "COMPILED_ONLY", {
+        "fmu_common": ("floats.py",), "fmu_plant": ("electrodes.py",),
+        "fmu_controller": ("pid.py",)})
+    return runs
+
+
+@needs_compiler
+def test_a_build_compiles_each_module_once_for_every_fmu_and_both_fmi_versions(compiler_runs,
+                                                                               tmp_path):
+    with compile_core.Core() as core:
+        paths = build.build_all(tmp_path, fmi="both", core=core)
+    assert compiler_runs == [["fmu_common.floats", "fmu_plant.electrodes",
+                              "fmu_controller.pid"]]  # one run, each module once
+    assert len(paths) == 2 * len(build.FMUS)
+    bundled = {}  # module -> the bytes of its extension in each FMU
+    for path in paths:
+        record = manifest(path)
+        assert record["fallback"] == {}
+        with zipfile.ZipFile(path) as archive:
+            for module, extension in record["compiled"].items():
+                member = f"resources/{module.split('.')[0]}/{extension}"
+                bundled.setdefault(module, set()).add(archive.read(member))
+    assert sorted(bundled) == sorted(compiler_runs[0])
+    assert all(len(copies) == 1 for copies in bundled.values())  # the same extension in all
+    with compile_core.Core() as again:  # a second build in this process: nothing to compile
+        build.build_all(tmp_path / "again", names=[build.PLANT], core=again)
+    assert len(compiler_runs) == 1
+
+
+@needs_compiler
+def test_a_module_that_fails_costs_only_that_module(compiler_runs, monkeypatch, tmp_path):
+    package = tmp_path / "fmu_common"
+    shutil.copytree(ROOT / "fmu_common", package, ignore=shutil.ignore_patterns("__pycache__"))
+    # compiles, but refuses to load once compiled
+    (package / "probe_load.py").write_text(
+        "import cython\n\nif cython.compiled:\n    raise ImportError('not when compiled')\n")
+    # Cython translates it; the C compiler finds no such header
+    (package / "probe_c.py").write_text("def f(x):\n    return x\n")
+    (package / "probe_c.pxd").write_text('cdef extern from "no_such_header_here.h":\n    pass\n')
+    monkeypatch.setitem(compile_core.COMPILED_ONLY, "fmu_common",
+                        ("floats.py", "probe_load.py", "probe_c.py"))
+    with compile_core.Core() as core:
+        core.project_files("Probe", [package], [])
+        warnings = dict(w.split(" stays pure Python: ", 1) for w in core.warnings("Probe"))
+        summary = core.summary("Probe")
+    assert compiler_runs == [["fmu_common.floats", "fmu_common.probe_c",
+                              "fmu_common.probe_load"]]
+    assert sorted(warnings) == ["fmu_common.probe_c", "fmu_common.probe_load"]
+    assert warnings["fmu_common.probe_load"] == ("compiled module did not import: "
+                                                 "ImportError: not when compiled")
+    assert warnings["fmu_common.probe_c"].startswith("compilation failed: ")
+    assert "no_such_header_here.h" in warnings["fmu_common.probe_c"]
+    assert warnings["fmu_common.probe_c"].endswith("(is fmu_common/probe_c.pxd up to date "
+                                                   "with probe_c.py?)")
+    assert summary == ("partly compiled core (1 modules compiled; pure Python: "
+                       "fmu_common.probe_c, fmu_common.probe_load)")
+
+
 def test_no_compiler_is_detected_and_the_build_says_so(monkeypatch, capsys, tmp_path):
     monkeypatch.setenv("CC", "no-such-cc")
     assert compile_core.compiler_problem() == "no C compiler ('no-such-cc' not found)"

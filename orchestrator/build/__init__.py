@@ -33,10 +33,14 @@ def build_all(out: Path | str = "dist", names=None, fmi: str = "2", core=None) -
     if fmi not in FMI_VERSIONS:
         raise ValueError(f"FMI version {fmi!r} is not one of {', '.join(FMI_VERSIONS)}")
     builders = {"2": build_fmu, "3": build_fmu3}
+    names = list(names or FMUS)
     with contextlib.ExitStack() as stack:
         core = core or stack.enter_context(Core())
+        # every module of every FMU compiled once, in one batch, before any FMU is written
+        core.stage(dict.fromkeys(ROOT / p for n in names for p in FMUS[n][1]),
+                   [ROOT / s for s, _ in FMUS.values()])
         return [builders[version](name, out, core) for version in FMI_VERSIONS[fmi]
-                for name in (names or FMUS)]
+                for name in names]
 
 
 def ensure_fmus(fmu_dir, names) -> Path:

@@ -16,6 +16,12 @@ pure Python with a warning naming it and the first line of the error; the other 
 compiled. Which modules are compiled, and why not the others, is recorded in each FMU
 (:data:`MANIFEST`) and logged by the FMU at its first call (:mod:`fmu_common.model_core`).
 
+Build once, bundle many: a build compiles each module once, whichever FMUs and FMI versions
+bundle it, and all of them in one child process: Cython translates one module after the other
+(its start-up, about a second of CPU, paid once rather than per module), then setuptools'
+``build_ext --parallel`` runs the C compiler on every core, the largest module first, each
+extension optional so that a failure costs only its module.
+
 Bit-exact arithmetic: C doubles on x86-64 are IEEE binary64 like Python floats; ``-ffp-contract
 =off`` forbids fused multiply-add, which rounds once where Python rounds twice, and nothing here
 enables ``-ffast-math``. ``math.exp``, ``**`` and the rest call the same libm as CPython.
@@ -29,7 +35,6 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +66,9 @@ CFLAGS = ["-O2", "-g0", "-ffp-contract=off", "-fno-fast-math", "-Wno-unused-func
           "-Wno-unreachable-code"]
 #: The file each FMU carries in ``resources/``: what was compiled, what fell back and why.
 MANIFEST = "model_core.json"
-#: Seconds one module may take to compile (a hung compiler falls back instead of hanging)
-TIMEOUT = 300
+#: Seconds the compiler may take for one build's core (a hung compiler falls back instead of
+#: hanging)
+TIMEOUT = 900
 
 
 @dataclass
@@ -103,12 +109,15 @@ def modules(package_dir: Path, scripts=()) -> list[Path]:
 
 
 class Core:
-    """The model core of one build of several FMUs: each package staged (and compiled) once.
+    """The model core of one build of several FMUs: each package staged, and each of its
+    modules compiled, once, whichever FMUs and FMI versions bundle it.
 
     ``pure_python`` forces the fallback; otherwise the core is compiled when
-    :func:`compiler_problem` finds nothing missing. Compiled packages are cached for the life of
-    the process (keyed by the content of their ``.py`` and ``.pxd`` files), so that a test
-    session or a benchmark compiles each package once.
+    :func:`compiler_problem` finds nothing missing. :meth:`stage` compiles the modules of
+    all the packages it is given in one batch (one Cython process, the C compiler on every
+    core); a package asked for again is taken from the cache, which lasts as long as the
+    process (keyed by the content of its ``.py`` and ``.pxd`` files), so that a test session
+    or a benchmark compiles each module once too.
     """
 
     def __init__(self, pure_python: bool = False):
@@ -126,10 +135,19 @@ class Core:
     def close(self) -> None:
         self._dir.cleanup()
 
+    def stage(self, packages, scripts) -> list[StagedPackage]:
+        """The ``packages`` (folders) staged for bundling, compiling together the modules of
+        those not staged before; ``scripts`` are every FMU script (never compiled)."""
+        packages = [Path(p) for p in packages]
+        names = [p.name for p in packages]
+        if len(set(names)) < len(names):  # they would be one package in an FMU's resources
+            raise ValueError(f"two packages of one name in {[str(p) for p in packages]}")
+        return _staged(packages, scripts, self.compile, self.reason)
+
     def project_files(self, name: str, packages, scripts) -> list[Path]:
         """The folders and the :data:`MANIFEST` to bundle into the FMU ``name`` in place of its
         source ``packages``; ``scripts`` are every FMU script (never compiled)."""
-        staged = [_staged(Path(p), scripts, self.compile, self.reason) for p in packages]
+        staged = self.stage(packages, scripts)
         self._packages[name] = staged
         folder = Path(self._dir.name) / name
         folder.mkdir(parents=True, exist_ok=True)
@@ -173,103 +191,148 @@ def summary(staged: list[StagedPackage]) -> str:
             f"{', '.join(sorted(fallback))})")
 
 
-#: (package, compiled?, content digest) -> StagedPackage, for the life of the process
+#: (package, compiled?, reason, content digest) -> StagedPackage, for the life of the process
 _CACHE: dict = {}
 _CACHE_DIR: list = []
 
 
-def _staged(package: Path, scripts, compile_core: bool, reason: str) -> StagedPackage:
-    """``package`` copied for bundling (its ``.py`` files, and its extensions when compiled),
-    from :data:`_CACHE` when its sources have not changed."""
+def _key(package: Path, compile_core: bool, reason: str) -> tuple:
+    """The cache key of ``package``: what it is built from and how."""
     import hashlib
 
     digest = hashlib.sha256()
     for f in sorted(package.glob("*.py")) + sorted(package.glob("*.pxd")):
         digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     compiled = compile_core and package.name in COMPILED_PACKAGES
-    key = (package.resolve(), compiled, reason, digest.hexdigest())
-    if key in _CACHE and _CACHE[key].path.is_dir():
-        return _CACHE[key]
-    if not _CACHE_DIR:
-        _CACHE_DIR.append(tempfile.TemporaryDirectory(prefix="agc-core-cache-"))
-    build_dir = Path(_CACHE_DIR[0].name) / f"{package.name}-{digest.hexdigest()[:12]}-{compiled:d}"
-    target = build_dir / "bundle" / package.name
-    if target.exists():
-        shutil.rmtree(target)
-    target.mkdir(parents=True)
-    for f in sorted(package.glob("*.py")):
-        shutil.copy2(f, target)
-    entry = StagedPackage(package.name, target)
-    if package.name in COMPILED_PACKAGES:
-        todo = modules(package, scripts)
-        if compiled:
-            _compile_package(package, todo, build_dir, entry)
-        else:
-            entry.fallback = {f"{package.name}.{m.stem}": reason for m in todo}
-    _CACHE[key] = entry
-    return entry
+    return package.resolve(), compiled, reason, digest.hexdigest()
+
+
+def _staged(packages: list[Path], scripts, compile_core: bool, reason: str) -> list:
+    """Each of ``packages`` copied for bundling (its ``.py`` files, and its extensions when
+    compiled), from :data:`_CACHE` when its sources have not changed; the modules of the
+    others are compiled in one batch."""
+    keys = [_key(p, compile_core, reason) for p in packages]
+    todo: dict = {}  # key -> (package, its StagedPackage, its modules to compile)
+    for package, key in zip(packages, keys):
+        if key in _CACHE and _CACHE[key].path.is_dir():
+            continue
+        if not _CACHE_DIR:
+            _CACHE_DIR.append(tempfile.TemporaryDirectory(prefix="agc-core-cache-"))
+        _, compiled, _, digest = key
+        target = Path(_CACHE_DIR[0].name) / f"{package.name}-{digest[:12]}-{compiled:d}" / \
+            package.name
+        if target.exists():
+            shutil.rmtree(target)
+        target.mkdir(parents=True)
+        for f in sorted(package.glob("*.py")):
+            shutil.copy2(f, target)
+        entry = StagedPackage(package.name, target)
+        modules_ = modules(package, scripts) if package.name in COMPILED_PACKAGES else []
+        if not compiled:
+            entry.fallback = {f"{package.name}.{m.stem}": reason for m in modules_}
+        todo[key] = (package, entry, modules_ if compiled else [])
+    batch = [(package, entry, m) for package, entry, todo_ in todo.values() for m in todo_]
+    if batch:
+        _compile_batch(batch)
+    for key, (_, entry, _) in todo.items():
+        _CACHE[key] = entry
+    return [_CACHE[key] for key in keys]
 
 
 # ---- compiling ----------------------------------------------------------------------------
-def _compile_package(package: Path, todo: list[Path], build_dir: Path,
-                     entry: StagedPackage) -> None:
-    """Compile each module of ``todo`` (in parallel, each alone so that one failure costs only
-    that module), check that each extension imports, and record the result in ``entry``."""
-    work = build_dir / "work" / package.name
-    if work.exists():
-        shutil.rmtree(work)
-    shutil.copytree(package, work / package.name,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.c", "*.pyd"))
-    jobs = max(1, min(len(todo), os.cpu_count() or 1))
-    with ThreadPoolExecutor(jobs) as pool:
-        results = list(pool.map(lambda m: _compile_one(work, package.name, m.stem), todo))
-    for module, (extension, error) in zip(todo, results):
-        name = f"{package.name}.{module.stem}"
-        if extension is None:
+def _compile_batch(batch: list[tuple[Path, StagedPackage, Path]]) -> None:
+    """Compile each module of ``batch`` (``(package, its staged entry, module)``), each on its
+    own so that one failure costs only that module, in one child process: Cython translates
+    them one after the other (its start-up, about a second, is paid once), then the C compiler
+    builds them in parallel, the largest first. Then check that each extension imports, and
+    record the results in the entries."""
+    work = Path(tempfile.mkdtemp(prefix="work-", dir=_CACHE_DIR[0].name))
+    for package in {package for package, _, _ in batch}:
+        shutil.copytree(package, work / package.name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.c", "*.pyd"))
+    names = [f"{package.name}.{module.stem}" for package, _, module in batch]
+    errors = _run_compiler(work, names)
+    suffix = sysconfig.get_config_var("EXT_SUFFIX")  # every module not in errors has one
+    for (package, entry, module), name in zip(batch, names):
+        extension = work / package.name / (module.stem + suffix)
+        if name in errors:
             pxd = module.with_suffix(".pxd")
             hint = f" (is {package.name}/{pxd.name} up to date with {module.name}?)" \
                 if pxd.is_file() else ""
-            entry.fallback[name] = f"compilation failed: {error}{hint}"
+            entry.fallback[name] = f"compilation failed: {errors[name]}{hint}"
             continue
         shutil.copy2(extension, entry.path / extension.name)
         entry.compiled[name] = extension.name
-    if entry.compiled:
-        for name, error in _import_check(entry).items():
+    shutil.rmtree(work, ignore_errors=True)
+    entries = {id(entry): entry for _, entry, _ in batch if entry.compiled}
+    failed = _import_check(list(entries.values()))
+    for entry in entries.values():
+        for name in [n for n in entry.compiled if n in failed]:
             (entry.path / entry.compiled.pop(name)).unlink()
-            entry.fallback[name] = f"compiled module did not import: {error}"
+            entry.fallback[name] = f"compiled module did not import: {failed[name]}"
 
 
-def _compile_one(work: Path, package: str, module: str):
-    """``(extension path, None)``, or ``(None, first error line)``: Cython then the C compiler,
-    in a child process (distutils keeps global state; a crash costs only this module)."""
-    code = ("import sys; from orchestrator.build.compile_core import _build_extension; "
-            "_build_extension(*sys.argv[1:])")
-    temp = work / "temp" / module
+def _run_compiler(work: Path, names: list[str]) -> dict:
+    """``{module: first error line}`` of the modules ``names`` (``package.module``, their
+    ``.py`` under ``work``) that did not compile; the others' extensions are then in place.
+    In a child process (distutils keeps global state; a crash costs only this build's core)."""
+    code = ("import sys; from orchestrator.build.compile_core import _build_extensions; "
+            "_build_extensions(*sys.argv[1:])")
+    report = work / "errors.json"
+    jobs = max(1, min(len(names), os.cpu_count() or 1))
     try:
-        run = subprocess.run([sys.executable, "-c", code, str(work), package, module, str(temp)],
-                             capture_output=True, text=True, timeout=TIMEOUT,
+        run = subprocess.run([sys.executable, "-c", code, str(work), str(report), str(jobs),
+                              *names], capture_output=True, text=True, timeout=TIMEOUT,
                              cwd=str(Path(__file__).resolve().parents[2]))
     except subprocess.TimeoutExpired:
-        return None, f"timed out after {TIMEOUT} s"
-    found = sorted((work / package).glob(module + sysconfig.get_config_var("EXT_SUFFIX")))
-    if run.returncode == 0 and found:
-        return found[0], None
-    return None, _first_error(run.stdout + run.stderr)
+        return {name: f"timed out after {TIMEOUT} s" for name in names}
+    output = (run.stdout + run.stderr).splitlines()
+    try:
+        errors = json.loads(report.read_text(encoding="utf-8"))  # Cython's
+    except (OSError, ValueError):  # the child died before its report
+        errors = {}
+    suffix = sysconfig.get_config_var("EXT_SUFFIX")
+    for name in names:  # no extension: the C compiler's error, on the lines of its C file
+        package, module = name.split(".")
+        if name in errors or (work / package / (module + suffix)).is_file():
+            continue
+        said = [line for line in output if f"{package}/{module}.c:" in line
+                or f'extension "{name}" failed' in line]
+        errors[name] = _first_error("\n".join(said or output))
+    return errors
 
 
-def _build_extension(work: str, package: str, module: str, temp: str) -> None:
-    """In the child process: cythonize ``package/module.py`` (with its ``.pxd`` if any) and
-    build the extension in place under ``work``."""
+def _build_extensions(work: str, report: str, jobs: str, *names: str) -> None:
+    """In the child process: translate each module ``package.module`` of ``names`` (its
+    ``.py`` under ``work``, with its ``.pxd`` if any) with Cython, then build the extensions
+    of those that translated in place, ``jobs`` at a time, each optional (a failure is said
+    and skipped). Writes ``{module: Cython's first error line}`` to ``report``."""
+    import contextlib
+    import io
+
     from Cython.Build import cythonize
     from setuptools import Extension, setup
 
     os.chdir(work)
-    extension = Extension(f"{package}.{module}", [f"{package}/{module}.py"],
-                          extra_compile_args=CFLAGS)
-    setup(name=f"{package}-{module}", script_args=["-q", "build_ext", "--inplace",
-                                                  "--build-temp", temp],
-          ext_modules=cythonize([extension], compiler_directives=DIRECTIVES, quiet=True,
-                                force=True))
+    errors, translated = {}, []
+    for name in names:
+        package, module = name.split(".")
+        extension = Extension(name, [f"{package}/{module}.py"], extra_compile_args=CFLAGS)
+        said = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+                translated += cythonize([extension], compiler_directives=DIRECTIVES,
+                                        quiet=True, force=True)
+        except Exception as error:  # noqa: BLE001 - Cython's CompileError, or its crash
+            errors[name] = _first_error(said.getvalue() or f"{type(error).__name__}: {error}")
+    Path(report).write_text(json.dumps(errors), encoding="utf-8")
+    translated.sort(key=lambda e: -Path(e.sources[0]).stat().st_size)  # the longest first
+    for extension in translated:  # (cythonize's copies do not keep it)
+        extension.optional = True
+    if translated:
+        setup(name="agc-cosim-core", script_args=["-q", "build_ext", "--inplace", "--parallel",
+                                                  jobs, "--build-temp", "temp"],
+              ext_modules=translated)
 
 
 def _first_error(output: str) -> str:
@@ -285,15 +348,18 @@ def _first_error(output: str) -> str:
     return (lines[-1] if lines else "no output")[:300]
 
 
-def _import_check(entry: StagedPackage) -> dict:
-    """``{module: error}`` for each compiled module of ``entry`` that does not import from the
-    bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
-    root = str(entry.path.parent)
+def _import_check(entries: list[StagedPackage]) -> dict:
+    """``{module: error}`` for each compiled module of ``entries`` that does not import from
+    its bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
+    names = [name for entry in entries for name in entry.compiled]
+    if not names:
+        return {}
+    roots = [str(entry.path.parent) for entry in entries]
     project = str(Path(__file__).resolve().parents[2])
     code = ("import importlib, json, sys\n"
-            "sys.path[:0] = [sys.argv[1], sys.argv[2]]\n"
+            "sys.path[:0] = json.loads(sys.argv[1])\n"
             "bad = {}\n"
-            "for name in sys.argv[3:]:\n"
+            "for name in sys.argv[2:]:\n"
             "    try:\n"
             "        m = importlib.import_module(name)\n"
             "        if m.__file__.endswith('.py'): bad[name] = 'imported its .py instead'\n"
@@ -301,9 +367,9 @@ def _import_check(entry: StagedPackage) -> dict:
             "        bad[name] = f'{type(e).__name__}: {e}'.splitlines()[0]\n"
             "print(json.dumps(bad))\n")
     with tempfile.TemporaryDirectory() as cwd:  # not the project folder: its packages first
-        run = subprocess.run([sys.executable, "-c", code, root, project, *entry.compiled],
+        run = subprocess.run([sys.executable, "-c", code, json.dumps(roots + [project]), *names],
                              capture_output=True, text=True, timeout=TIMEOUT, cwd=cwd)
     try:
         return json.loads(run.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
-        return {name: _first_error(run.stderr) for name in entry.compiled}
+        return {name: _first_error(run.stderr) for name in names}
