@@ -264,12 +264,10 @@ def _compile_batch(batch: list[tuple[Path, StagedPackage, Path]]) -> None:
         shutil.copy2(extension, entry.path / extension.name)
         entry.compiled[name] = extension.name
     shutil.rmtree(work, ignore_errors=True)
-    entries = {id(entry): entry for _, entry, _ in batch if entry.compiled}
-    failed = _import_check(list(entries.values()))
-    for entry in entries.values():
-        for name in [n for n in entry.compiled if n in failed]:
+    for entry in {id(entry): entry for _, entry, _ in batch if entry.compiled}.values():
+        for name, error in _import_check(entry).items():  # each package beside the sources
             (entry.path / entry.compiled.pop(name)).unlink()
-            entry.fallback[name] = f"compiled module did not import: {failed[name]}"
+            entry.fallback[name] = f"compiled module did not import: {error}"
 
 
 def _run_compiler(work: Path, names: list[str]) -> dict:
@@ -348,18 +346,15 @@ def _first_error(output: str) -> str:
     return (lines[-1] if lines else "no output")[:300]
 
 
-def _import_check(entries: list[StagedPackage]) -> dict:
-    """``{module: error}`` for each compiled module of ``entries`` that does not import from
-    its bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
-    names = [name for entry in entries for name in entry.compiled]
-    if not names:
-        return {}
-    roots = [str(entry.path.parent) for entry in entries]
+def _import_check(entry: StagedPackage) -> dict:
+    """``{module: error}`` for each compiled module of ``entry`` that does not import from the
+    bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
+    root = str(entry.path.parent)
     project = str(Path(__file__).resolve().parents[2])
     code = ("import importlib, json, sys\n"
-            "sys.path[:0] = json.loads(sys.argv[1])\n"
+            "sys.path[:0] = [sys.argv[1], sys.argv[2]]\n"
             "bad = {}\n"
-            "for name in sys.argv[2:]:\n"
+            "for name in sys.argv[3:]:\n"
             "    try:\n"
             "        m = importlib.import_module(name)\n"
             "        if m.__file__.endswith('.py'): bad[name] = 'imported its .py instead'\n"
@@ -367,9 +362,9 @@ def _import_check(entries: list[StagedPackage]) -> dict:
             "        bad[name] = f'{type(e).__name__}: {e}'.splitlines()[0]\n"
             "print(json.dumps(bad))\n")
     with tempfile.TemporaryDirectory() as cwd:  # not the project folder: its packages first
-        run = subprocess.run([sys.executable, "-c", code, json.dumps(roots + [project]), *names],
+        run = subprocess.run([sys.executable, "-c", code, root, project, *entry.compiled],
                              capture_output=True, text=True, timeout=TIMEOUT, cwd=cwd)
     try:
         return json.loads(run.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
-        return {name: _first_error(run.stderr) for name in names}
+        return {name: _first_error(run.stderr) for name in entry.compiled}
