@@ -7,9 +7,12 @@ control input ``v`` (V).
 
 A run whose error grows to a sizeable part of the move (:data:`OFF_RANGE` of the reference's
 span) has left the loop's range. The position and input panels are scaled to the reference and
-to the runs that track it; a run that left is drawn there thin and behind the others, clipped at
-the panel's edge, with a triangle where it first leaves the view and its extreme values in the
-legend. The log error panel draws every run whole: it says how far each one is off.
+to the runs that track it, and grown to hold the runs that left as long as the others keep at
+least 1/:data:`SQUEEZE` of the panel; beyond that a run that left is drawn clipped at the
+panel's edge, thin and behind the others, with a triangle where it first leaves the view on each
+side and its extreme values in the legend (a +-10 V chatter beside a 1.6 V command, a 3 mm drift
+beside a 0.5 mm step). The log error panel draws every run whole: it says how far each one is
+off.
 """
 from __future__ import annotations
 
