@@ -28,8 +28,12 @@ the adapter keeps that name. What is FMI 3 here, and nothing else:
   ``default_experiment`` to None: the class values are put back;
 * the independent variable ``time`` that FMI 3 requires, registered after the model's own;
 * the modelDescription extras: ``UnitDefinitions`` (the same writer as FMI 2), ``min``/``max``
-  on parameters and inputs, ``dependencies=""`` on every ``Output`` (``InitialUnknown`` rows
-  pythonfmu3 writes itself).
+  on parameters and inputs, ``dependencies=""`` on every ``Output``, and on the
+  ``InitialUnknown`` rows pythonfmu3 writes what each output depends on in initialization mode
+  (:mod:`fmu_common.initial_unknowns`). FMI 3.0 names both by value reference (the
+  ``valueReference`` of an ``InitialUnknown``, and each entry of ``dependencies``: "list of
+  value references of the unknown ... with respect to the knowns", section 2.4.8), where
+  FMI 2.0 uses 1-based ScalarVariable indices.
 
 The FMU state is the core's (every variable, the time and the mode); pythonfmu3 serialises it
 as JSON, which keeps every float bit for bit.
@@ -42,6 +46,7 @@ from pythonfmu3 import Fmi3Causality, Fmi3Status, Fmi3Variability, Float64
 from pythonfmu3 import Fmi3Slave as _Fmi3SlaveBinding
 
 from fmu_common.core import SlaveCore, xml_bounds
+from fmu_common.initial_unknowns import initial_dependencies
 from fmu_common.pythonfmu_workarounds import pin_interpreter_state
 from fmu_common.units import unit_definitions
 
@@ -116,6 +121,15 @@ class Fmi3Slave(SlaveCore, _Fmi3SlaveBinding):
             low, high = xml_bounds(spec, self.INPUT_LIMITS.get(spec.name))
             variable.set("min", f"{low:.16g}")
             variable.set("max", f"{high:.16g}")
-        for output in root.find("ModelStructure").iter("Output"):
+        structure = root.find("ModelStructure")
+        for output in structure.iter("Output"):
             output.set("dependencies", "")  # no direct feedthrough: outputs change in doStep
+        # FMI 3: an InitialUnknown and its dependencies are value references, not indices
+        reference = {name: var.value_reference for name, (_, var) in self._by_name.items()}
+        name_of = {str(vr): name for name, vr in reference.items()}
+        depends = initial_dependencies(self)
+        for unknown in structure.iter("InitialUnknown"):
+            known = depends[name_of[unknown.get("valueReference")]]
+            unknown.set("dependencies", " ".join(str(vr) for vr in
+                                                 sorted(reference[k] for k in known)))
         return root

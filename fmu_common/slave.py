@@ -8,7 +8,9 @@ version-neutral :class:`~fmu_common.core.SlaveCore`. This adapter only adds what
 * each ``Var`` row as a pythonfmu ``Real`` (parameters fixed, the rest continuous), the call
   names of FMI 2 in messages and its log statuses;
 * the modelDescription pythonfmu does not write: ``UnitDefinitions``, ``unit``/``min``/``max`` on
-  every Real, ``Outputs`` with ``dependencies=""`` and ``InitialUnknowns``;
+  every Real, ``Outputs`` with ``dependencies=""`` and ``InitialUnknowns`` with what each output
+  depends on in initialization mode (:mod:`fmu_common.initial_unknowns`), as ScalarVariable
+  indices;
 * the workarounds for the pythonfmu 0.7.0 binary (:mod:`fmu_common.pythonfmu_workarounds`).
 
 The binary finds the slave class by the text ``class Name(Fmi2Slave):`` in the FMU's script, so
@@ -25,6 +27,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common.core import SlaveCore, xml_bounds
+from fmu_common.initial_unknowns import initial_dependencies
 from fmu_common.units import unit_definitions
 from fmu_common.pythonfmu_workarounds import pin_interpreter_state, restore_script_globals
 
@@ -94,9 +97,14 @@ class GuardedSlave(SlaveCore, Fmi2Slave):
         structure = root.find("ModelStructure")
         outputs = structure.find("Outputs")
         if outputs is not None:
+            # knowns by ScalarVariable index (1-based, in the order of ModelVariables)
+            index = {scalar.get("name"): i for i, scalar in enumerate(variables, start=1)}
+            depends = initial_dependencies(self)
             initial = SubElement(structure, "InitialUnknowns")
             for unknown in outputs:
                 unknown.set("dependencies", "")  # no direct feedthrough: outputs change in doStep
-                # At initialisation an output may depend on any parameter or input start value.
-                SubElement(initial, "Unknown", index=unknown.get("index"))
+                name = variables[int(unknown.get("index")) - 1].get("name")
+                SubElement(initial, "Unknown", index=unknown.get("index"),
+                           dependencies=" ".join(str(i) for i in
+                                                 sorted(index[k] for k in depends[name])))
         return root
