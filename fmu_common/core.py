@@ -16,6 +16,8 @@ the version, and imports neither binding (pythonfmu, pythonfmu3):
   is kept) and the next ``doStep`` returns Discard naming it; impossible parameters are
   reported at ``ExitInitializationMode`` and every later ``doStep`` is refused;
 * a step whose result is not finite is rolled back and refused, so state is never corrupted;
+* a step shorter than :data:`MIN_STEP` (a host's rounding remainder) is not passed to the model:
+  the time moves, every variable holds, and the interval is added to the next step;
 * no Python exception ever reaches the binary (it would become Fatal and the host's next call
   can crash): each callback logs the error and returns what means "not OK";
 * every variable, the time and the mode in the FMU state, so a restore is exact.
@@ -43,6 +45,13 @@ from fmu_common.variables import domain_error
 _INF = math.inf
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
+#: The shortest communication step a model takes [s]. A shorter one only moves the FMU's clock
+#: and is added to the next step (``SlaveCore.do_step``): 1e-9 s is six orders of magnitude
+#: below the 1 ms the models are made for and three below the plant's fastest motion (the
+#: bristles relax in microseconds), so no output changes by more than rounding, and no law sees
+#: a sample interval so short that its arithmetic (a difference quotient, a mean flow over the
+#: step) would be mostly rounding error.
+MIN_STEP = 1e-9
 
 
 #: resources folder -> what describe_core said at the FMU's first instance in this process: a
@@ -93,6 +102,7 @@ class SlaveCore:
         self._startup_info = _core_info(getattr(self, "resources", None))
         self._mode = "instantiated"
         self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
+        self._carry = 0.0           # steps below MIN_STEP not yet taken by the model (s)
         self._failure = ""          # once set, every doStep is refused with this message
         self._pending = ""          # a refused input: the next doStep is refused once
         self._by_name = {}          # name -> (Var, binding variable)
@@ -277,12 +287,21 @@ class SlaveCore:
                                f"ended at t = {self._time!r}; step refused (use "
                                f"{self.CALLS['SetFMUstate or Reset']} to go back)")
                 return False
+            # A step far below anything a model here resolves (a host's rounding remainder:
+            # OMSimulator's time + h sums end a 3 s run with a step of 2.2e-13 s) is no step
+            # of the model: the clock moves, every variable holds, and the interval is added
+            # to the next step, which starts where the model's last step ended.
+            carried = self._carry
+            if step_size + carried < MIN_STEP:
+                self._carry = carried + step_size
+                self._time = current_time + step_size
+                return True
             saved = self._saved
             if saved is None:
                 saved = self._dynamic_of(self.__dict__)
             self._saved = None  # until this step has ended, one way or the other
             try:
-                refusal = self.step(current_time, step_size)
+                refusal = self.step(current_time - carried, step_size + carried)
             except Exception:
                 self._restore_dynamic(saved)
                 raise
@@ -301,6 +320,7 @@ class SlaveCore:
                     return False
             self._saved = after
             self._time = current_time + step_size
+            self._carry = 0.0
             return True
         except Exception:
             self.log_error(f"doStep at t = {current_time!r} failed:\n" + traceback.format_exc())
@@ -392,7 +412,7 @@ class SlaveCore:
         try:
             state = self._snapshot()
             state.update(_mode=self._mode, _time=self._time, _failure=self._failure,
-                         _pending=self._pending)
+                         _pending=self._pending, _carry=self._carry)
             return state
         except Exception:
             self.log_error(f"{self.CALLS['GetFMUstate']} failed:\n" + traceback.format_exc())

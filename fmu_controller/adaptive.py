@@ -91,7 +91,8 @@ Plant model as in the full-state path (``x3 = A_c p_L/m_c``; ``k_p = 4 beta_e/V_
    ``test_estimates_do_not_drift_over_a_minute_of_noise``: within 15 % of the truth over 60 s
    of steps every 1.5 s with realistic sensors); projection (``proj_ratio``) bounds them in any
    case. The applied command of the window is ``(1 - d) v_k-1 + d v_k-2`` (``d =
-   sample_delay``).
+   sample_delay``). ``N dt`` is the window's span summed over its steps and ``v_mean`` the
+   time-weighted mean, so a host whose steps vary gets the same balance.
 6. *Load estimate (reported, not fed back).* ``F_load_hat`` follows ``A_c p_L - F_f,d - m_c
    x_d''`` through a first-order filter of ``omega_L`` (20 rad/s: pressure noise 40 kPa becomes
    0.4 kN). Fed back, any bandwidth the noise allows (< 300 rad/s) slows the load recovery that
@@ -180,7 +181,9 @@ STATES = common.PREFILTER_STATES + (
     Var("win_count", "1", 0.0, "Samples in the current learning window"),
     Var("win_volume", "m3", 0.0, "A_c x + p_L/k_p at the start of the learning window"),
     Var("win_leak", "m3", 0.0, "Leakage volume C_t int p_L dt over the learning window"),
-    Var("win_v_sum", "V", 0.0, "Sum of the applied commands over the learning window"),
+    Var("win_v_sum", "V.s", 0.0, "Time integral of the applied command over the learning "
+        "window"),
+    Var("win_span", "s", 0.0, "Length of the learning window so far"),
     Var("win_branch", "1", 0.0, "Branch of every command of the window: 1 right, -1 left, "
         "0 mixed"),
 )
@@ -339,6 +342,7 @@ def _branch(s, v):
 
 def _restart_window(s, p, x, p_L):
     s.win_count, s.win_leak, s.win_v_sum, s.win_branch = 0.0, 0.0, 0.0, 0.0
+    s.win_span = 0.0
     s.win_volume = _volume(p, x, p_L)
 
 
@@ -353,14 +357,16 @@ def _learn(s, p, x, p_L, dt):
         s.win_branch = 0.0
     s.win_count += 1.0
     s.win_leak += p["C_t"] * 0.5 * (s.p_L_last + p_L) * dt
-    s.win_v_sum += applied
+    # summed over the steps as they came (a host's steps may vary): time-weighted
+    s.win_v_sum += applied * dt
+    s.win_span += dt
     if s.win_count < p["learn_window"]:
         return
-    span = s.win_count * dt
+    span = s.win_span
     s.u_delivered = ((_volume(p, x, p_L) - s.win_volume + s.win_leak)
                      / (span * p["D_p"] * p["K_m"]))
     if s.win_branch and p["Gamma_u"] > 0.0:
-        v_mean = s.win_v_sum / s.win_count
+        v_mean = s.win_v_sum / span
         if s.win_branch > 0.0:
             error = s.u_delivered - (s.theta1_hat * v_mean - s.theta2_hat)
         else:

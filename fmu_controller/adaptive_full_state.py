@@ -86,6 +86,14 @@ Extensions (CONTROL-NOTES; each off in ``GAIN_SETS["paper"]``):
 * Projection: every estimate kept within a factor ``proj_ratio`` of its nominal value,
   ``|z_hat| <= proj_ratio F_s/sigma0``, ``0 <= D_hat <= D_max``, break points keep their sign.
 
+Any step size. What comes from two samples is solved over the interval ``h`` between them
+(``dt_last``), exactly for any ``h`` (the oil column's map, :mod:`.oil_column`): ``q`` and
+``F`` are measured changes divided by ``h``, so their noise grows as ``1/h``, but every estimate
+they drive moves by a gain ``1 - exp(-rate h)``, which shrinks as ``h``: the product stays
+bounded (``Gamma_u`` times the noise in volume over the step, not over the sample). The
+observer and the adaptation laws are stepped with ``dt``. A host's sample interval is at least
+1e-9 s (``fmu_common.core.MIN_STEP``) and, with an encoder, ``sensor_min_interval``.
+
 Computation delay (``sample_delay`` = 1, Jacobi masters: libcosim, ``coupling="jacobi"``).
 Every slave steps from the outputs at ``t_k``, so over ``[t_k, t_k+1]`` the plant applies the
 previous output ``v_k-1`` (``s.v`` on entry to :func:`update`), and ``v_k`` only from

@@ -39,6 +39,10 @@ Friction: "no friction compensation" is taken literally: not even the nominal vi
 including it would make this a partial friction compensator, which it is not meant to be). The
 drive voltage is ``v = u`` saturated to ``+-v_max``: no dead-zone inverse.
 
+Any step size: the law is memoryless apart from the prefilter (exact for any ``dt``); it
+differentiates nothing itself, and the measured velocity it feeds back is bounded at any step
+(``fmu_plant.sensors``: no sample closer than ``sensor_min_interval``).
+
 Gains
 -----
 ``GAIN_SETS["paper"]``: k1, k2, k3 = 12, 25, 41 (paper Section 4), read in SI. The static

@@ -36,6 +36,10 @@ the rest of the leakage and dead band the feedforward misses. ``k_eff`` varies w
 Force from the pressure (``force_source = 1``) includes the seal friction (about 2.5 kN, 0.8 %
 of 300 kN, and its sign flips with the motion); the load cell does not: the load cell is the
 default.
+
+Any step size: the set-point filter is stepped exactly for any ``dt`` (critically damped: no
+overshoot of a held ``F_ref``), the integral grows by ``Ki_F eps_F dt``, and nothing is
+differentiated; steps below 1e-9 s never reach the law (``fmu_common.core.MIN_STEP``).
 """
 from __future__ import annotations
 

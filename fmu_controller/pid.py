@@ -18,6 +18,11 @@ gain; back-calculation needs a tracking time constant, one more number to tune a
 The integrator keeps integrating inside the dead band (|v| < 0.30 V): winding through the
 dead band is exactly its job.
 
+Any step size: the command is a function of the sample (no difference quotient), the integral
+grows by ``Ki eps dt`` over the step the command is held for and the prefilter is exact for
+any ``dt``, so steps that vary are integrated as they come and a short step moves the integral
+by a short amount. Steps below 1e-9 s never reach the law (``fmu_common.core.MIN_STEP``).
+
 Tuning for THIS plant (nominal values of INTERFACE.md)
 ------------------------------------------------------
 * The flow gain is ``g = D_p K_m / A_c = 8.38e-4 (m/s)/V``: between the dead band and the

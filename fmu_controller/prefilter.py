@@ -12,6 +12,11 @@ The controller holds ``x_ref`` over a communication step, so the filter is discr
 for a zero-order-hold input: ``r[k+1] = Ad r[k] + Bd x_ref[k]`` with ``Ad = expm(A dt)``; one
 step of any length is exact, whatever the step size. The closed-form step response from rest is
 ``x_d(t) = 1 - exp(-w t) (1 + w t + (w t)^2/2 + (w t)^3/6)``.
+
+Steps that vary or shrink: the filter stays exact, and because its poles are real (critically
+damped) ``x_d`` never overshoots a held set-point, at any sequence of steps. ``Ad`` and ``Bd``
+are cached for the last 16 step lengths; a host whose steps all differ in their last bits
+(``t + h`` sums) pays one ``expm`` per step, a few tens of microseconds.
 """
 from __future__ import annotations
 

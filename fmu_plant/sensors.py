@@ -20,8 +20,27 @@ sample counter ``sensor_count`` and the delay line (:data:`STATES`), plain FMI v
 ``getFMUstate``/``setFMUstate`` and serialisation restore the sequence bit for bit, and two
 instances with the same seed give the same noise.
 
-Ideal sensors are the defaults (every parameter 0): then ``x_m == x``, ``xdot_m == xdot`` and
-``p_L_m == p_L`` exactly (no arithmetic is applied to them).
+Ideal sensors are the defaults (every noise and quantum 0): then ``x_m == x``, ``xdot_m ==
+xdot`` and ``p_L_m == p_L`` exactly (no arithmetic is applied to them), at every communication
+point.
+
+Any step size. The model above is a sampler, and a host decides where its samples are: a
+variable-step master, or one that sums ``t + h`` and ends a run with a remainder step
+(OMSimulator ends 3 s at 1 ms with a step of 2.2e-13 s), puts two communication points closer
+than any sensor samples. Taken literally, the difference quotient over such a step is the
+encoder's noise and quantum divided by it: one 0.1 um count over 2.2e-13 s is 4.6e5 m/s, and a
+fresh noise draw at every point makes the noise per second grow without bound as the steps
+shrink. So a sample needs ``sensor_min_interval`` (default 10 us) since the last one: a
+communication point closer than that takes none (outputs, delay line and noise counter hold;
+the time is kept in ``sensor_age``), and the next sample's quotient is over the whole time since
+the last, ``xdot_m(k) = (x_m(k) - x_m(k-1)) / (t_k - t_k-1)`` with ``t_k - t_k-1 >=
+sensor_min_interval``. The quotient's noise is then at most ``(x_quantum + 2 * 6 x_noise) /
+sensor_min_interval`` (0.07 m/s at the realistic set: a reading, not a rocket), whatever the host
+does; any step of at least ``sensor_min_interval`` (1 ms, 0.5 ms, a variable step) samples as
+before, bit for bit. Holding rather than differentiating over a fixed window keeps the sensor
+stateless beyond one reading, as a real encoder interface (a new position per sampling cycle) is.
+Ideal sensors never hold: they are exact at every point. Steps below 1e-9 s never reach the
+model at all (``fmu_common.core.MIN_STEP``).
 
 Realistic values (:data:`SENSOR_SETS` ``["realistic"]``; each at the coarse end of what a mill's
 AGC has):
@@ -59,6 +78,8 @@ PARAMETERS = (
         "nonnegative"),
     Var("sensor_seed", "1", 1.0, "Seed of the measurement noise (an integer >= 0)",
         "nonnegative", 2.0 ** 53),
+    Var("sensor_min_interval", "s", 1e-5, "Shortest time between two samples of non-ideal "
+        "sensors: a communication point closer to the last sample holds it", "nonnegative"),
 )
 
 STATES = (
@@ -70,6 +91,7 @@ STATES = (
     Var("xdot_m_d2", "m/s", 0.0, "Raw velocity sample two samples back (delay line)"),
     Var("p_L_m_d1", "Pa", 0.0, "Raw pressure sample one sample back (delay line)"),
     Var("p_L_m_d2", "Pa", 0.0, "Raw pressure sample two samples back (delay line)"),
+    Var("sensor_age", "s", 0.0, "Time since the last sample (non-ideal sensors)"),
 )
 
 OUTPUTS = (
@@ -151,6 +173,7 @@ def _publish(s, p, raw):
 def reset(s, p, x, xdot, p_L) -> None:
     """Sample 0 (at initialisation): the delay line filled with it, velocity the true one."""
     s.sensor_count = 0.0
+    s.sensor_age = 0.0
     if is_ideal(p):
         raw = (x, xdot, p_L)
     else:
@@ -162,16 +185,32 @@ def reset(s, p, x, xdot, p_L) -> None:
     s.x_m, s.xdot_m, s.p_L_m = raw
 
 
+def due(age: float, dt: float, min_interval: float):
+    """``(take, age)`` of a sampled measurement ``age`` after its last sample, at a communication
+    point ``dt`` later: a sample is taken when the time since the last one reaches
+    ``min_interval`` (``age`` is then the interval it spans), else the reading holds and the
+    time adds up. The rule of every sampled sensor of the FMUs (module docstring)."""
+    age += dt
+    return age >= min_interval, age
+
+
 def measure(s, p, x, xdot, p_L, dt) -> None:
-    """The next sample, ``dt`` after the previous one: sets ``s.x_m``, ``s.xdot_m``, ``s.p_L_m``.
+    """The next sample, ``dt`` after the previous communication point: sets ``s.x_m``,
+    ``s.xdot_m``, ``s.p_L_m`` (held when it comes sooner than ``sensor_min_interval`` after the
+    last sample of non-ideal sensors: module docstring).
 
     ``s`` holds :data:`STATES` and :data:`OUTPUTS`; ``p`` the values of :data:`PARAMETERS`.
     """
     if is_ideal(p):
         _publish(s, p, (x, xdot, p_L))
         return
+    take, interval = due(s.sensor_age, dt, p["sensor_min_interval"])
+    if not take:
+        s.sensor_age = interval
+        return
+    s.sensor_age = 0.0
     x_enc, p_meas = _raw(s, p, x, p_L)
     if p["x_quantum"] or p["x_noise"]:
-        xdot = (x_enc - s.x_enc_last) / dt
+        xdot = (x_enc - s.x_enc_last) / interval
     s.x_enc_last = x_enc
     _publish(s, p, (x_enc, xdot, p_meas))
