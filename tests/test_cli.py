@@ -335,8 +335,9 @@ def test_run_output_naming_a_folder(capsys, standin, tmp_path):
     assert_one_line_error(code, err, str(tmp_path), "Is a directory")
 
 
-def test_export_ssp_writes_the_scenario_events(capsys, standin, tmp_path):
-    """They were dropped without a word: the loop in the .ssp never left x = 0."""
+def test_export_ssp_writes_the_scenario_events(capsys, caplog, standin, tmp_path):
+    """They were dropped without a word: the loop in the .ssp never left x = 0. (The stand-in
+    controller declares no InitialUnknowns, so its x_ref step at t = 0 stays an event.)"""
     path = tmp_path / "up.ssp"
     code, out, err = agc(capsys, "export-ssp", "--controller", "pid", "--fmus", standin,
                          "--scenario", "load-step", "--output", path)
@@ -350,7 +351,8 @@ def test_export_ssp_writes_the_scenario_events(capsys, standin, tmp_path):
         ssd = z.read("SystemStructure.ssd").decode()
     assert 'type="com.github.ecos-platform.scenario"' in ssd
     assert 'id="plant::F_load"' in ssd and 'id="controller::x_ref"' in ssd
-    assert "2 scenario events" in err
+    assert "2 timed events (controller.x_ref, plant.F_load)" in caplog.text
+    assert "OMSimulator and fmpy's SSP runner" in caplog.text
     assert ssp.validate(path) == []
 
 

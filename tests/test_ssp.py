@@ -73,11 +73,16 @@ def test_connections_connectors_and_units(archive):
     assert connections == set(AGC_WIRING)
     plant = root.find(".//ssd:Component[@name='plant']", NS)
     md = read_model_description(str(system.components["plant"].path))
+    connected = {target.split(".", 1)[1] for _, target in AGC_WIRING
+                 if target.startswith("plant.")}
     for var in md.modelVariables:
-        if var.causality in ("input", "output"):
-            c = plant.find(f"ssd:Connectors/ssd:Connector[@name='{var.name}']", NS)
+        c = plant.find(f"ssd:Connectors/ssd:Connector[@name='{var.name}']", NS)
+        if var.causality == "output" or var.name in connected:
             assert c.get("kind") == var.causality
             assert c.find("ssc:Real", NS).get("unit") == var.unit
+        else:   # an unconnected input is no connector (fmpy's runner would set it to 0)
+            assert c is None, var.name
+    assert root.find("ssd:System/ssd:Connectors", NS) is None
     units = {u.get("name"): u.find("ssc:BaseUnit", NS).attrib
              for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
     assert units["Pa"] == {"kg": "1", "m": "-1", "s": "-2"}
@@ -126,3 +131,85 @@ def test_libcosim_loads_and_runs_it(archive):
     x, f_c = observer.last_real_values(slaves["plant"], [refs["x"], refs["F_c"]])
     assert f_c == 3250.0
     assert 0.0 < x < 5e-4   # the controller, started on x_ref = 0.5 mm, drives the piston out
+
+
+def test_the_system_carries_openmodelica_s_fixed_step_master(archive):
+    """OMSimulator's importer needs it, as the System's last child, with literal prefixes."""
+    path, _ = archive
+    with zipfile.ZipFile(path) as z:
+        text = z.read("SystemStructure.ssd").decode()
+    assert f'xmlns:oms="{NS["oms"]}"' in text
+    system = ssd(path).find("ssd:System", NS)
+    assert list(system)[-1].tag == f"{{{NS['ssd']}}}Annotations"
+    master = system.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/"
+                         "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", NS)
+    assert master.attrib == {"description": "oms-ma", "stepSize": "0.0005",
+                             "relativeTolerance": "0.0001"}
+    assert "<ssd:Annotations>" in text and "<oms:FixedStepMaster " in text
+
+
+def test_an_event_at_t_0_is_a_start_value_and_later_ones_are_warned(fmu_dir, tmp_path,
+                                                                    caplog):
+    """The controllers start on the measured position, so the set-point step at t = 0 is the
+    input's start value (every host runs it); the load step at 2.5 s stays an event, for ecos
+    and libcosim, and the export says which hosts run none."""
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), require_fmu(fmu_dir, "PidController"))
+    events = [(0.0, "controller.x_ref", 5e-4), (2.5, "plant.F_load", 2e5)]
+    path = ssp.export_ssp(system, tmp_path / "loop.ssp", stop_time=5.0, inputs={
+        "controller.x_ref": 0.0}, events=events)
+    assert parameters(path, "controller")["x_ref"] == 5e-4
+    with zipfile.ZipFile(path) as z:
+        packed = zipfile.ZipFile(io.BytesIO(z.read("resources/controller-PidController.fmu")))
+        assert json.loads(packed.read(f"resources/{ssp.START_VALUES_FILE}")) == {"x_ref": 5e-4}
+    osp = json.loads(ssp.scenario_path(path).read_text())
+    assert [(e["time"], e["model"], e["variable"]) for e in osp["events"]] == \
+        [(2.5, "plant", "F_load")]
+    scenario = ssd(path).find(".//ecos:Scenario", NS)
+    assert [v.get("id") for v in scenario.iter(f"{{{NS['ecos']}}}variable")] == ["plant::F_load"]
+    assert "1 timed events (plant.F_load)" in caplog.text
+    assert "OMSimulator and fmpy's SSP runner" in caplog.text
+
+
+def test_an_input_read_at_initialisation_keeps_its_t_0_event(fmu_dir, tmp_path):
+    """The plant's dead-zone output u depends on v in initialization mode: a step of v at
+    t = 0 is not its start value, so it stays an event."""
+    from fmpy import read_model_description as describe
+
+    plant = describe(str(require_fmu(fmu_dir, "AgcPlant")))
+    assert ssp.split_events([(0.0, "plant.v", 1.0), (0.0, "plant.F_load", 5.0)], 1e-3,
+                            {"plant": plant}) == ({"plant.F_load": 5.0}, [(0.0, "plant.v", 1.0)])
+
+
+def test_fmi3_archives_have_connectors_and_typed_parameter_values(fmu3_dir, tmp_path):
+    """FMI 3 variables are Float64: connectors ssc:Real, parameter values ssv:Real (the
+    exporter took only "Real" and wrote empty Connectors and ssv:String values)."""
+    from conftest import require_fmu3
+
+    system = agc_system(require_fmu3(fmu3_dir, "AgcPlant"),
+                        require_fmu3(fmu3_dir, "AdaptiveBacksteppingController"),
+                        plant_start={"F_c": 3250.0})
+    path = ssp.export_ssp(system, tmp_path / "loop3.ssp", inputs={"controller.x_ref": 5e-4})
+    assert ssp.validate(path) == []
+    read_ssd(str(path))
+    root = ssd(path)
+    for name in ("plant", "controller"):
+        connectors = root.findall(f".//ssd:Component[@name='{name}']/ssd:Connectors/"
+                                  "ssd:Connector", NS)
+        assert connectors and all(c.find("ssc:Real", NS) is not None for c in connectors)
+    with zipfile.ZipFile(path) as z:
+        ssv = ET.fromstring(z.read("resources/controller.ssv"))
+        packed = zipfile.ZipFile(io.BytesIO(z.read(
+            "resources/plant-AgcPlant.fmu")))
+        md = ET.fromstring(packed.read("modelDescription.xml"))
+    typed = {t.tag.split("}")[1] for p in ssv.iterfind(".//ssv:Parameter", NS) for t in p}
+    assert typed == {"Real"}
+    assert parameters(path, "controller")["x_ref"] == 5e-4
+    start = {v.get("name"): v.get("start") for v in md.find("ModelVariables")}
+    assert float(start["F_c"]) == 3250.0   # the FMI 3 start, on the variable itself
+
+
+@pytest.mark.parametrize("name", ["Agc Loop", "1loop", "loop-1"])
+def test_names_hosts_cannot_take_are_refused(fmu_dir, p_controller_fmu, tmp_path, name):
+    system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu)
+    with pytest.raises(CosimError, match="letters, digits and '_'"):
+        ssp.export_ssp(system, tmp_path / "x.ssp", name=name)

@@ -1,4 +1,4 @@
-"""Running the project's FMUs and ``.ssp`` archives in a non-Python host: ecos.
+"""Running the project's FMUs and ``.ssp`` archives in other hosts: ecos, fmpy's SSP runner.
 
 The FMUs embed CPython (pythonfmu), so a host process needs the shared libpython preloaded and
 the interpreter with numpy and scipy first on ``PATH`` (docs/non-python-hosts.md). Without the
@@ -8,6 +8,21 @@ checks the environment first and turns a crash into one line that says what is m
 :func:`run_ecos` runs an archive through ecos' Python binding (ecospy) in a subprocess with
 that environment and a plain ``init`` (no parameter set named), and returns the final values.
 ``python -m orchestrator.archives.hosts SSP STOP STEP SET|- NAME...`` is that subprocess.
+
+:func:`run_fmpy_ssp` runs an archive in fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``,
+a Python host: no preload) as a user calls it, with the stop time and the step and nothing
+else, in a subprocess (``python -m orchestrator.archives.hosts --fmpy ...``): the FMUs then load
+into a clean interpreter, as in a user's. What that runner does (fmpy 0.3.32, its
+``simulation.py``): it sets every input connector before each step from the value its source
+had after the previous step, starting from 0 (nothing is passed in initialization mode: the
+first step's inputs are 0, not the initial outputs); it steps every component from those values
+(a Jacobi master) while ``time < stop_time``, with ``time`` summed step by step, so 3 s at 1 ms
+takes 3001 steps, the last from 2.9999999999997806 s; and it labels each row with the time the
+step *started*. It instantiates every FMU that is not FMI 1.0 as FMI 2.0, so an archive of FMI 3
+FMUs does not load; ``fmi3_loading=True`` runs its algorithm with each FMU loaded by its own
+version (fmpy's ``FMU3Slave`` behind the FMI 2 names it calls), to check such an archive, and
+``initial_exchange=True`` gives the first step the initial outputs, as the other hosts do (to
+tell that the first step is all that differs).
 """
 from __future__ import annotations
 
@@ -139,6 +154,131 @@ def run_ecos(ssp, stop_time: float, step_size: float, names, env: dict | None = 
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def run_fmpy_ssp(ssp, stop_time: float, step_size: float, names, fmi3_loading: bool = False,
+                 initial_exchange: bool = False, timeout: float = 600) -> dict:
+    """Run the archive ``ssp`` in fmpy's SSP runner in a subprocess (module docstring); the
+    value of each connector ``"instance.variable"`` of ``names`` at ``stop_time`` (the row of
+    the step that ends there), ``"time"`` (that end), ``"steps"`` (how many the runner took)
+    and ``"log"`` (the FMUs' messages, as fmpy prints them)."""
+    options = ("fmi3" if fmi3_loading else "") + ("+initial" if initial_exchange else "")
+    command = [sys.executable, "-m", "orchestrator.archives.hosts", "--fmpy", ssp,
+               repr(float(stop_time)), repr(float(step_size)), options or "-", *names]
+    done = subprocess.run([str(c) for c in command], capture_output=True, text=True,
+                          timeout=timeout)
+    if done.returncode != 0:
+        raise explain_exit(done.returncode, f"fmpy's SSP runner on {ssp}", done.stderr)
+    lines = done.stdout.strip().splitlines()
+    values = json.loads(lines[-1])
+    values["log"] = lines[:-1]
+    return values
+
+
+def _fmi3_loading() -> None:
+    """Let fmpy's SSP runner load FMI 3.0 FMUs (it instantiates everything as FMI 2.0): by the
+    version in each FMU's modelDescription, fmpy's FMU3Slave behind the calls it makes."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+    from fmpy.ssp import simulation
+
+    class Fmi3Component:
+        """The FMI 2 calls of fmpy.ssp.simulation on an FMI 3 Co-Simulation FMU."""
+
+        def __init__(self, **kwargs):
+            self.fmu, self.start = FMU3Slave(**kwargs), 0.0
+
+        def instantiate(self):
+            self.fmu.instantiate()
+
+        def setupExperiment(self, startTime=0.0, **_):
+            self.start = startTime
+
+        def enterInitializationMode(self):
+            self.fmu.enterInitializationMode(startTime=self.start)
+
+        def exitInitializationMode(self):
+            self.fmu.exitInitializationMode()
+
+        def getReal(self, vr):
+            return self.fmu.getFloat64(vr)
+
+        def setReal(self, vr, values):
+            self.fmu.setFloat64(vr, values)
+
+        def doStep(self, currentCommunicationPoint, communicationStepSize):
+            self.fmu.doStep(currentCommunicationPoint, communicationStepSize)
+
+        def terminate(self):
+            self.fmu.terminate()
+
+        def freeInstance(self):
+            self.fmu.freeInstance()
+
+    def slave(**kwargs):
+        md = read_model_description(kwargs["unzipDirectory"], validate=False)
+        return (Fmi3Component if md.fmiVersion.startswith("3") else FMU2Slave)(**kwargs)
+
+    def description(filename, **kwargs):
+        md = read_model_description(filename, **kwargs)
+        for variable in md.modelVariables:   # the runner reads and writes "Real" only
+            if variable.type in ("Float64", "Float32"):
+                variable.type = "Real"
+        return md
+
+    simulation.FMU2Slave = slave
+    simulation.read_model_description = description
+
+
+def _initial_exchange(path) -> None:
+    """Give fmpy's SSP runner's first step the initial outputs (it starts every connector at
+    0): before the first step, each input connector takes its source's output as read after
+    initialisation."""
+    from fmpy.ssp import simulation
+    from fmpy.ssp.ssd import read_ssd
+
+    sources = {f"{c.endElement}.{c.endConnector}": f"{c.startElement}.{c.startConnector}"
+               for c in read_ssd(path).system.connections}
+    components, instantiate, do_step = [], simulation.instantiate_fmu, simulation.do_step
+    pending = [True]
+
+    def instantiated(component, *args, **kwargs):
+        instantiate(component, *args, **kwargs)
+        components.append(component)
+
+    def stepped(component, time, step_size):
+        if pending:
+            pending.clear()
+            outputs = {f"{c.name}.{k.name}": simulation.get_value(c, k.name)
+                       for c in components for k in c.connectors if k.kind == "output"}
+            for c in components:
+                for k in c.connectors:
+                    source = sources.get(f"{c.name}.{k.name}")
+                    if k.kind == "input" and source in outputs:
+                        k.value = outputs[source]
+        do_step(component, time, step_size)
+
+    simulation.instantiate_fmu, simulation.do_step = instantiated, stepped
+
+
+def _fmpy_main(argv) -> int:
+    """In the subprocess: fmpy's SSP runner on the archive; the values at the stop time."""
+    path, stop_time, step_size, options, *names = argv
+    stop_time, step_size = float(stop_time), float(step_size)
+    if "fmi3" in options:
+        _fmi3_loading()
+    if "initial" in options:
+        _initial_exchange(path)
+    from fmpy.ssp.simulation import simulate_ssp
+
+    rows = simulate_ssp(path, stop_time=stop_time, step_size=step_size)
+    ends = rows["time"] + step_size          # a row holds the values after its step
+    last = int(abs(ends - stop_time).argmin())
+    values = {name: float(rows[name][last]) for name in names}
+    values.update(time=float(ends[last]), steps=len(rows))
+    print(json.dumps(values))
+    return 0
+
+
 def _ecos_main(argv) -> int:
     """In the host subprocess: run the archive, print the final values as one JSON line."""
     from ecospy import EcosSimulation
@@ -159,4 +299,4 @@ def _ecos_main(argv) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(_ecos_main(sys.argv[1:]))
+    sys.exit(_fmpy_main(sys.argv[2:]) if sys.argv[1:2] == ["--fmpy"] else _ecos_main(sys.argv[1:]))

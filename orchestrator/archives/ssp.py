@@ -1,13 +1,16 @@
 """Export a :class:`~orchestrator.master.system.System` as an SSP 1.0 archive (``.ssp``).
 
 The archive holds ``SystemStructure.ssd`` at its root and, in ``resources/``, every component's
-FMU and one parameter file ``<instance>.ssv`` per component, referenced from the component's
-``ParameterBindings``. Each component lists its Real inputs and outputs as connectors with
-causality and unit; the units are defined in ``Units`` with the FMU's base-unit exponents. The
-``DefaultExperiment`` carries the Open Simulation Platform's fixed-step annotation, which
-libcosim reads for its step size (other tools ignore it, as SSP allows).
+FMU (FMI 2.0 or 3.0: SSP 1.0 allows any version) and one parameter file ``<instance>.ssv`` per
+component, referenced from the component's ``ParameterBindings``. Each component lists as
+connectors, with causality and unit, its outputs and its *connected* inputs (of type Real, or
+Float64/Float32 in FMI 3, which SSP calls ``ssc:Real``); the units are defined in ``Units`` with
+the FMU's base-unit exponents. The ``DefaultExperiment`` carries the Open Simulation Platform's
+fixed-step annotation, which libcosim reads for its step size, and the System OpenModelica's,
+which OMSimulator's importer requires (other tools ignore both, as SSP allows).
 
-What the hosts apply, and so what the archive carries (measured in tests/test_interop_*.py):
+What the hosts apply, and so what the archive carries (measured in tests/test_interop_*.py and
+by hand in OMSimulator, docs/openmodelica.md):
 
 * start values: libcosim applies a component's first ``ParameterBinding`` at load; ecos applies
   a parameter set only when it is named (``init(parameter_set=...)``, ``--parameterSet``), and
@@ -16,17 +19,35 @@ What the hosts apply, and so what the archive carries (measured in tests/test_in
   by :class:`fmu_common.slave.GuardedSlave` at instantiation, and the same values as ``start``
   in its ``modelDescription.xml``); the ``.ssv`` files hold them too, all under one set name,
   :data:`PARAMETER_SET`, so ``--parameterSet initial`` gives the same run;
-* timed events (SSP 1.0 has none): written for each host in the form it runs -- an OSP
+* an event at t = 0 (a scenario's set-point step) is the input's start value, in the FMU and
+  the ``.ssv``, when nothing the FMU computes in initialization mode depends on that input (its
+  ``InitialUnknowns`` say so): the controllers start at rest on the *measured* position, so
+  ``x_ref(0+)`` as a start value is the same run, and every host runs it, OMSimulator and
+  fmpy too, which run no events;
+* later timed events (SSP 1.0 has none): written for each host in the form it runs -- an OSP
   scenario file next to the archive (``<name>-scenario.json``, for libcosim's scenario
   manager), and ecos' scenario inside the SSD (a ``DefaultExperiment``
   annotation of type ``com.github.ecos-platform.scenario``, which ecos loads with the
   archive). Each event is put on the communication step it acts at in the project's master
   (the first step starting at or after its time), with an ``end`` at the stop time so that
-  libcosim does not drop the overrides one step after the last event.
+  libcosim does not drop the overrides one step after the last event. OMSimulator and fmpy's
+  SSP runner run none of them: :func:`export_ssp` warns and names them
+  (:data:`HOSTS_WITHOUT_EVENTS`);
+* connectors: fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``, 0.3.32) sets every
+  input connector before each step from what it is connected to, and for an input connector
+  with no connection it raises ``UnboundLocalError`` (or, after a connected one, silently takes
+  the previous input's source); a system input connector it sets to 0 at every step unless its
+  caller drives it. So an unconnected input is no connector (it keeps its start value) and the
+  System has no connectors. OMSimulator needs the component connectors it connects or reads;
+* OMSimulator (3.0) reads the SSD with literal prefixes ``ssd:``, ``ssc:``, ``oms:``, needs its
+  ``org.openmodelica`` annotation (``oms:FixedStepMaster``, description ``oms-ma``, the step)
+  as the System's last child, names matching ``[a-zA-Z][a-zA-Z0-9_]*``, and parameter values
+  of type ``ssv:Real``, ``ssv:Integer`` or ``ssv:Boolean``: an FMI 3 ``Float64`` is written as
+  ``ssv:Real``.
 
 The documents use the SSP 1.0 namespaces with the prefixes of the standard's examples (``ssd``,
-``ssc``, ``ssv``): libcosim reads the XML by those literal prefixes. They validate against the
-SSP 1.0 schemas (fmpy ships them: :func:`validate`).
+``ssc``, ``ssv``): libcosim and OMSimulator read the XML by those literal prefixes. They
+validate against the SSP 1.0 schemas (fmpy ships them: :func:`validate`).
 """
 from __future__ import annotations
 
@@ -34,24 +55,35 @@ import io
 import json
 import logging
 import math
+import re
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator.master.fmi import CosimError, read_description
+from orchestrator.archives.events import (  # noqa: F401 - part of this module's interface
+    HOSTS_WITHOUT_EVENTS, event_steps, events_warning, osp_scenario, scenario_path,
+    split_events)
+from orchestrator.master.fmi import CosimError, is_real, read_description
 from orchestrator.master.system import System, split_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-      "ecos": "http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig"}
+      "ecos": "http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig",
+      "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"}
 log = logging.getLogger(__name__)
 #: the one name of every component's parameter set (ecos applies a set by name, to all)
 PARAMETER_SET = "initial"
 #: the FMU layer's file of packed start values (fmu_common.slave.GuardedSlave)
 START_VALUES_FILE = "start_values.json"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+#: what OMSimulator accepts as a model, system or component name
+NAME = re.compile(r"[a-zA-Z][a-zA-Z0-9_]*")
+#: FMI variable types -> SSP connector/parameter type (FMI 3 has sized numbers)
+SSP_TYPES = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer",
+             "Int8": "Integer", "Int16": "Integer", "Int32": "Integer", "UInt8": "Integer",
+             "UInt16": "Integer", "UInt32": "Integer", "Boolean": "Boolean"}
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -90,21 +122,26 @@ def parameter_set(name: str, values: dict, variables: dict, unit_defs: dict) -> 
     used = {}
     for var_name, value in values.items():
         var = variables[var_name]
+        kind = SSP_TYPES.get(var.type)
         p = ET.SubElement(params, _q("ssv:Parameter"), name=var_name)
-        if var.type == "Real":
+        if kind == "Real":
             typed = ET.SubElement(p, _q("ssv:Real"), value=_number(value))
             if var.unit:
                 typed.set("unit", var.unit)
                 used[var.unit] = unit_defs.get(var.unit)
-        elif var.type == "Integer":
+        elif kind == "Integer":
             ET.SubElement(p, _q("ssv:Integer"), value=str(int(value)))
-        elif var.type == "Boolean":
-            ET.SubElement(p, _q("ssv:Boolean"), value="true" if value else "false")
-        else:
+        elif kind == "Boolean":
+            ET.SubElement(p, _q("ssv:Boolean"), value="true" if _true(value) else "false")
+        else:  # (OMSimulator refuses it; the project's FMUs have none)
             ET.SubElement(p, _q("ssv:String"), value=str(value))
     if used:
         root.append(_units_element("ssv:Units", used))
     return root
+
+
+def _true(value) -> bool:
+    return value not in (False, 0, 0.0, "false", "0")
 
 
 def _start_values(description, start_values: dict) -> dict:
@@ -112,29 +149,9 @@ def _start_values(description, start_values: dict) -> dict:
     values = {}
     for var in description.modelVariables:
         if var.causality == "parameter" and var.start is not None:
-            values[var.name] = float(var.start) if var.type == "Real" else var.start
+            values[var.name] = float(var.start) if is_real(var) else var.start
     values.update(start_values)
     return values
-
-
-def event_steps(events, step_size: float) -> list[tuple[float, str, str, float]]:
-    """``[(time, instance, variable, value)]``: each event at the start of the step it acts
-    at in the project's master (the first step starting at or after its time)."""
-    out = []
-    for event in events:
-        time, qualified, value = (event.time, event.variable, event.value) \
-            if hasattr(event, "variable") else event
-        k = max(0, math.ceil(float(time) / step_size - 1e-6))
-        out.append((k * step_size, *split_name(qualified), float(value)))
-    return sorted(out, key=lambda e: e[0])
-
-
-def osp_scenario(events, step_size: float, stop_time: float, name: str = "") -> dict:
-    """The OSP scenario (libcosim's JSON) of ``events``, with ``end`` at ``stop_time``."""
-    return {"description": f"{name}: timed inputs exported by agc-cosim",
-            "events": [{"time": t, "model": inst, "variable": var, "action": "override",
-                        "value": value} for t, inst, var, value in event_steps(events, step_size)],
-            "end": float(stop_time)}
 
 
 def ecos_scenario(events, step_size: float, name: str = "") -> ET.Element:
@@ -169,11 +186,16 @@ def _packed_fmu(data: bytes, description, values: dict) -> bytes:
                     ", ".join(values), PARAMETER_SET)
         return data
     xml = ET.fromstring(source.read("modelDescription.xml"))
-    for var in xml.iter("ScalarVariable"):
-        if var.get("name") in values:
+    for var in xml.find("ModelVariables"):
+        if var.get("name") not in values:
+            continue
+        start = _number(values[var.get("name")])
+        if var.tag == "ScalarVariable":   # FMI 2: on the typed child
             for typed in var:
                 if typed.tag in ("Real", "Integer", "Boolean", "String", "Enumeration"):
-                    typed.set("start", _number(values[var.get("name")]))
+                    typed.set("start", start)
+        else:                             # FMI 3: on the variable itself
+            var.set("start", start)
     out = io.BytesIO()
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
         for info in source.infolist():
@@ -186,26 +208,73 @@ def _packed_fmu(data: bytes, description, values: dict) -> bytes:
     return out.getvalue()
 
 
+def _check_name(kind: str, name: str) -> None:
+    if not NAME.fullmatch(name):
+        raise CosimError(f"{kind} name {name!r}: SSP hosts (OMSimulator) take only letters, "
+                         "digits and '_', starting with a letter")
+
+
+def oms_annotation(step_size: float) -> ET.Element:
+    """OMSimulator's ``<ssd:Annotations>`` of the System: its fixed-step master at ``step_size``
+    (its importer refuses a System without it: "[NewSystem] internal error")."""
+    annotations = ET.Element(_q("ssd:Annotations"))
+    annotation = ET.SubElement(annotations, _q("ssc:Annotation"), type="org.openmodelica")
+    information = ET.SubElement(ET.SubElement(annotation, _q("oms:Annotations")),
+                                _q("oms:SimulationInformation"))
+    ET.SubElement(information, _q("oms:FixedStepMaster"), description="oms-ma",
+                  stepSize=_number(step_size), relativeTolerance="0.0001")
+    return annotations
+
+
+def _connectors(element, description, connected: set, all_units: dict) -> None:
+    """``<ssd:Connectors>`` of a component: its outputs and its connected inputs."""
+    unit_defs = {u.name: u for u in description.unitDefinitions}
+    connectors = ET.SubElement(element, _q("ssd:Connectors"))
+    for var in description.modelVariables:
+        kind = SSP_TYPES.get(var.type)
+        if kind is None or var.causality not in ("input", "output") or \
+                var.causality == "input" and var.name not in connected:
+            continue
+        c = ET.SubElement(connectors, _q("ssd:Connector"), name=var.name, kind=var.causality)
+        if var.description:
+            c.set("description", var.description)
+        typed = ET.SubElement(c, _q(f"ssc:{kind}"))
+        if kind == "Real" and var.unit:
+            typed.set("unit", var.unit)
+            all_units[var.unit] = unit_defs.get(var.unit)
+
+
 def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3.0,
                      step_size: float = 1e-3, inputs: dict | None = None, events=()):
-    """``(SystemStructure.ssd element, {resource path: bytes})`` of ``system``."""
+    """``(SystemStructure.ssd element, {resource path: bytes}, later events)`` of ``system``:
+    ``events`` at t = 0 become start values where :func:`split_events` allows, the rest are
+    written for ecos (and returned, for the OSP scenario file)."""
     if not (math.isfinite(step_size) and step_size > 0):
         raise CosimError(f"step size {step_size!r} must be a positive finite number")
+    _check_name("system", name)
+    descriptions = {}
+    for comp in system.components.values():
+        _check_name("component", comp.name)
+        if not comp.path.is_file():
+            raise CosimError(f"{comp.name}: FMU {comp.path} not found")
+        descriptions[comp.name] = read_description(comp.path, comp.name)
+    first, later = split_events(events, step_size, descriptions)
+    extra = {}
+    for qualified, value in {**(inputs or {}), **first}.items():
+        instance, variable = split_name(qualified)
+        extra.setdefault(instance, {})[variable] = value
+    connected = {}
+    for _, target in system.connections:
+        instance, variable = split_name(target)
+        connected.setdefault(instance, set()).add(variable)
     root = ET.Element(_q("ssd:SystemStructureDescription"), version="1.0", name=name,
                       generationTool="agc-cosim")
     sys_el = ET.SubElement(root, _q("ssd:System"), name=name,
                            description="Closed loop wired by agc-cosim")
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
-    resources, all_units, descriptions = {}, {}, {}
-    extra = {}
-    for qualified, value in (inputs or {}).items():
-        instance, variable = split_name(qualified)
-        extra.setdefault(instance, {})[variable] = value
+    resources, all_units = {}, {}
     for comp in system.components.values():
-        if not comp.path.is_file():
-            raise CosimError(f"{comp.name}: FMU {comp.path} not found")
-        md = read_description(comp.path, comp.name)
-        descriptions[comp.name] = md
+        md = descriptions[comp.name]
         unit_defs = {u.name: u for u in md.unitDefinitions}
         variables = {v.name: v for v in md.modelVariables}
         own = {**comp.start_values, **extra.get(comp.name, {})}
@@ -223,17 +292,7 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
         resources[fmu_res] = data
         el = ET.SubElement(elements, _q("ssd:Component"), name=comp.name, source=fmu_res,
                            type="application/x-fmu-sharedlibrary")
-        connectors = ET.SubElement(el, _q("ssd:Connectors"))
-        for var in md.modelVariables:
-            if var.causality in ("input", "output") and var.type == "Real":
-                c = ET.SubElement(connectors, _q("ssd:Connector"), name=var.name,
-                                  kind=var.causality)
-                if var.description:
-                    c.set("description", var.description)
-                real = ET.SubElement(c, _q("ssc:Real"))
-                if var.unit:
-                    real.set("unit", var.unit)
-                    all_units[var.unit] = unit_defs.get(var.unit)
+        _connectors(el, md, connected.get(comp.name, set()), all_units)
         values = _start_values(md, own)
         ssv_res = f"resources/{comp.name}.ssv"
         ssv = parameter_set(PARAMETER_SET, values, variables, unit_defs)
@@ -251,6 +310,7 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
                                  f"{kind} of its FMU")
         ET.SubElement(connections, _q("ssd:Connection"), startElement=s_inst,
                       startConnector=s_var, endElement=t_inst, endConnector=t_var)
+    sys_el.append(oms_annotation(step_size))   # the System's last child (schema order)
     if all_units:
         root.append(_units_element("ssd:Units", all_units))
     experiment = ET.SubElement(root, _q("ssd:DefaultExperiment"), startTime="0.0",
@@ -259,11 +319,11 @@ def system_structure(system: System, name: str = "AgcLoop", stop_time: float = 3
     osp = ET.SubElement(annotations, _q("ssc:Annotation"), type="com.opensimulationplatform")
     algorithm = ET.SubElement(osp, _q("osp:Algorithm"))
     ET.SubElement(algorithm, _q("osp:FixedStepAlgorithm"), baseStepSize=_number(step_size))
-    if events:
+    if later:
         scenario = ET.SubElement(annotations, _q("ssc:Annotation"),
                                  type="com.github.ecos-platform.scenario")
-        scenario.append(ecos_scenario(events, step_size, name))
-    return root, resources
+        scenario.append(ecos_scenario(later, step_size, name))
+    return root, resources, later
 
 
 def _to_bytes(element: ET.Element) -> bytes:
@@ -272,35 +332,35 @@ def _to_bytes(element: ET.Element) -> bytes:
     return ('<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n").encode("utf-8")
 
 
-def scenario_path(path) -> Path:
-    """Where :func:`export_ssp` writes the OSP scenario of the archive ``path``."""
-    path = Path(path)
-    return path.with_name(f"{path.stem}-scenario.json")
-
-
 def export_ssp(system: System, path, name: str = "AgcLoop", stop_time: float = 3.0,
                step_size: float = 1e-3, inputs: dict | None = None, events=()) -> Path:
     """Write ``system`` as the SSP archive ``path``; the path.
 
     ``inputs`` ({"controller.x_ref": value}) adds start values of inputs; ``events`` (scenario
-    :class:`~orchestrator.experiment.scenario.Event` or ``(time, "instance.input", value)``) are written
-    for the hosts as the module says, the OSP file at :func:`scenario_path`.
+    :class:`~orchestrator.experiment.scenario.Event` or ``(time, "instance.input", value)``)
+    are written for the hosts as the module says: those at t = 0 as start values where they
+    can be, the later ones in the SSD for ecos and in the OSP file at :func:`scenario_path`
+    for libcosim, with a warning (logged) that OMSimulator and fmpy will not run them.
     """
     path = Path(path)
     if path.is_dir():
         raise CosimError(f"{path} is a folder; name the .ssp file to write")
-    root, resources = system_structure(system, name, stop_time, step_size, inputs, events)
+    root, resources, later = system_structure(system, name, stop_time, step_size, inputs,
+                                              events)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("SystemStructure.ssd", _to_bytes(root))
             for name_, data in resources.items():
                 archive.writestr(name_, data)
-        if events:
+        if later:
             scenario_path(path).write_text(json.dumps(
-                osp_scenario(events, step_size, stop_time, name), indent=2) + "\n")
+                osp_scenario(later, step_size, stop_time, name), indent=2) + "\n")
     except OSError as error:
         raise CosimError(f"cannot write {path}: {error.strerror or error}") from error
+    warning = events_warning(later, path)
+    if warning:
+        log.warning(warning)
     return path
 
 

@@ -198,11 +198,7 @@ def _export_ssp(args):
     path = ssp.export_ssp(s.configured(system) if s else system, output,
                           stop_time=stop_time, step_size=step,
                           inputs=dict(s.inputs) if s else {}, events=s.events if s else ())
-    print(path)
-    if s is not None and s.events:
-        print(f"agc-cosim: {len(s.events)} scenario events: in the SSD for ecos, and in "
-              f"{ssp.scenario_path(path)} for libcosim's scenario manager",
-              file=sys.stderr)
+    print(path)  # (events after t = 0: export_ssp warns which hosts run them)
 
 
 def _export_stand_ssp(args):
@@ -237,8 +233,8 @@ def _(parser):
     parser.add_argument("--fmus", type=Path, default=None)
     parser.add_argument("--scenario", default=None,
                         help="take stop time, step, start values and events from this "
-                             "scenario (events: in the SSD for ecos, and in "
-                             "<output>-scenario.json for libcosim)")
+                             "scenario (events at t = 0: start values; later ones: in the SSD "
+                             "for ecos, and in <output>-scenario.json for libcosim)")
     parser.add_argument("--step", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
     parser.add_argument("--gains", default=None)
