@@ -183,9 +183,9 @@ STATES = common.PREFILTER_STATES + (
     Var("win_leak", "m3", 0.0, "Leakage volume C_t int p_L dt over the learning window"),
     Var("win_v_sum", "V.s", 0.0, "Time integral of the applied command over the learning "
         "window"),
-    Var("win_span", "s", 0.0, "Length of the learning window so far"),
     Var("win_branch", "1", 0.0, "Branch of every command of the window: 1 right, -1 left, "
         "0 mixed"),
+    Var("win_span", "s", 0.0, "Length of the learning window so far"),
 )
 
 OUTPUTS = (

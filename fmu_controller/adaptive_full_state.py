@@ -92,7 +92,7 @@ Any step size. What comes from two samples is solved over the interval ``h`` bet
 they drive moves by a gain ``1 - exp(-rate h)``, which shrinks as ``h``: the product stays
 bounded (``Gamma_u`` times the noise in volume over the step, not over the sample). The
 observer and the adaptation laws are stepped with ``dt``. A host's sample interval is at least
-1e-9 s (``fmu_common.core.MIN_STEP``) and, with an encoder, ``sensor_min_interval``.
+1e-9 s (``fmu_common.core.MIN_STEP``) and, with an encoder, 10 us (``fmu_plant.sensors``).
 
 Computation delay (``sample_delay`` = 1, Jacobi masters: libcosim, ``coupling="jacobi"``).
 Every slave steps from the outputs at ``t_k``, so over ``[t_k, t_k+1]`` the plant applies the

@@ -41,7 +41,7 @@ drive voltage is ``v = u`` saturated to ``+-v_max``: no dead-zone inverse.
 
 Any step size: the law is memoryless apart from the prefilter (exact for any ``dt``); it
 differentiates nothing itself, and the measured velocity it feeds back is bounded at any step
-(``fmu_plant.sensors``: no sample closer than ``sensor_min_interval``).
+(``fmu_plant.sensors``: no sample closer than ``MIN_INTERVAL``, 10 us, to the last).
 
 Gains
 -----

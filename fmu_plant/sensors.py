@@ -30,17 +30,17 @@ variable-step master, or one that sums ``t + h`` and ends a run with a remainder
 than any sensor samples. Taken literally, the difference quotient over such a step is the
 encoder's noise and quantum divided by it: one 0.1 um count over 2.2e-13 s is 4.6e5 m/s, and a
 fresh noise draw at every point makes the noise per second grow without bound as the steps
-shrink. So a sample needs ``sensor_min_interval`` (default 10 us) since the last one: a
-communication point closer than that takes none (outputs, delay line and noise counter hold;
-the time is kept in ``sensor_age``), and the next sample's quotient is over the whole time since
-the last, ``xdot_m(k) = (x_m(k) - x_m(k-1)) / (t_k - t_k-1)`` with ``t_k - t_k-1 >=
-sensor_min_interval``. The quotient's noise is then at most ``(x_quantum + 2 * 6 x_noise) /
-sensor_min_interval`` (0.07 m/s at the realistic set: a reading, not a rocket), whatever the host
-does; any step of at least ``sensor_min_interval`` (1 ms, 0.5 ms, a variable step) samples as
-before, bit for bit. Holding rather than differentiating over a fixed window keeps the sensor
-stateless beyond one reading, as a real encoder interface (a new position per sampling cycle) is.
-Ideal sensors never hold: they are exact at every point. Steps below 1e-9 s never reach the
-model at all (``fmu_common.core.MIN_STEP``).
+shrink. So a sample needs :data:`MIN_INTERVAL` (10 us) since the last one: a communication
+point closer than that takes none (outputs, delay line and noise counter hold; the time is kept
+in ``sensor_age``), and the next sample's quotient is over the whole time since the last,
+``xdot_m(k) = (x_m(k) - x_m(k-1)) / (t_k - t_k-1)`` with ``t_k - t_k-1 >= MIN_INTERVAL``. The
+quotient's noise is then at most ``(x_quantum + 2 * 8.6 x_noise) / MIN_INTERVAL`` (0.1 m/s at
+the realistic set; 8.6 sigma is the largest normal the Box-Muller transform below gives),
+whatever the host does; any step of at least ``MIN_INTERVAL`` (1 ms, 0.5 ms, a variable step)
+samples as before, bit for bit. Holding rather than differentiating over a fixed window keeps
+the sensor's state to one reading, as a real encoder interface has (a new position per sampling
+cycle). Ideal sensors never hold: they are exact at every point. Steps below 1e-9 s never reach
+the model at all (``fmu_common.core.MIN_STEP``).
 
 Realistic values (:data:`SENSOR_SETS` ``["realistic"]``; each at the coarse end of what a mill's
 AGC has):
@@ -78,8 +78,6 @@ PARAMETERS = (
         "nonnegative"),
     Var("sensor_seed", "1", 1.0, "Seed of the measurement noise (an integer >= 0)",
         "nonnegative", 2.0 ** 53),
-    Var("sensor_min_interval", "s", 1e-5, "Shortest time between two samples of non-ideal "
-        "sensors: a communication point closer to the last sample holds it", "nonnegative"),
 )
 
 STATES = (
@@ -100,6 +98,11 @@ OUTPUTS = (
                               "(= xdot with an ideal encoder)"),
     Var("p_L_m", "Pa", 0.0, "Measured load pressure (= p_L with ideal sensors)"),
 )
+
+#: Shortest time between two samples of non-ideal sensors [s]: a communication point closer to
+#: the last sample holds it (module docstring). A constant of the measurement model, not a
+#: parameter: 1000 times below the 1 ms the loop is made for, so no usual step is affected.
+MIN_INTERVAL = 1e-5
 
 IDEAL = {spec.name: spec.start for spec in PARAMETERS}
 #: Sensor sets by name (see the module docstring for the sources of "realistic").
@@ -196,7 +199,7 @@ def due(age: float, dt: float, min_interval: float):
 
 def measure(s, p, x, xdot, p_L, dt) -> None:
     """The next sample, ``dt`` after the previous communication point: sets ``s.x_m``,
-    ``s.xdot_m``, ``s.p_L_m`` (held when it comes sooner than ``sensor_min_interval`` after the
+    ``s.xdot_m``, ``s.p_L_m`` (held when it comes sooner than :data:`MIN_INTERVAL` after the
     last sample of non-ideal sensors: module docstring).
 
     ``s`` holds :data:`STATES` and :data:`OUTPUTS`; ``p`` the values of :data:`PARAMETERS`.
@@ -204,7 +207,7 @@ def measure(s, p, x, xdot, p_L, dt) -> None:
     if is_ideal(p):
         _publish(s, p, (x, xdot, p_L))
         return
-    take, interval = due(s.sensor_age, dt, p["sensor_min_interval"])
+    take, interval = due(s.sensor_age, dt, MIN_INTERVAL)
     if not take:
         s.sensor_age = interval
         return

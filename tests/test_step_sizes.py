@@ -3,8 +3,8 @@
 Hosts do not all step on a clean grid. OMSimulator sums ``t + h`` and ends a 3 s run at 1 ms
 with a step of 2.2e-13 s; a variable-step master shrinks its steps near an event. Before, the
 encoder's difference quotient over such a step was 4.6e5 m/s and the controller refused it with
-an error. Now (fmu_common.core.MIN_STEP, fmu_plant.sensors ``sensor_min_interval``, the laws'
-exact discretisations and time-weighted windows) every step is OK and gives sane values.
+an error. Now (fmu_common.core.MIN_STEP, fmu_plant.sensors.MIN_INTERVAL, the laws' exact
+discretisations and time-weighted windows) every step is OK and gives sane values.
 
 hypothesis draws the steps (property-based; the CI profile of tests/conftest.py): the nominal
 1 ms, variable steps of 10 us to 2 ms, short steps of 1 ns to 10 us (shorter than any sensor
@@ -33,7 +33,7 @@ STEPS = st.one_of(
 )
 REALISTIC = sensors.SENSOR_SETS["realistic"]
 #: what "sane" means for the measured velocity: the piston's own speed (a few mm/s, some
-#: cm/s ringing after a load step) plus the quotient's noise over at least sensor_min_interval,
+#: cm/s ringing after a load step) plus the quotient's noise over at least MIN_INTERVAL,
 #: (x_quantum + 2 * 8.6 x_noise) / 1e-5 = 0.1 m/s (8.6 sigma: the largest normal the
 #: Box-Muller transform of a 53-bit uniform gives)
 XDOT_M_BOUND = 0.2
