@@ -98,3 +98,41 @@ def test_normal_pairs_are_standard_normal():
     assert np.allclose(np.mean(z, axis=0), 0.0, atol=0.03)
     assert np.allclose(np.std(z, axis=0), 1.0, atol=0.03)
     assert abs(np.corrcoef(z.T)[0, 1]) < 0.03
+
+
+def test_a_point_closer_than_the_minimum_interval_holds_the_sample():
+    """A host's short step (a rounding remainder, a variable step near an event) takes no
+    sample: outputs, delay line and noise counter hold, and the next sample's quotient spans
+    the whole time since the last one, never a count over the short step."""
+    p = dict(REALISTIC, sensor_delay=1.0)
+    s = fresh(p, 0.0, 0.0, 1e6)
+    for k in range(1, 4):
+        sensors.measure(s, p, k * 1e-7, 0.0, 1e6, 1e-3)
+    held = dict(vars(s))
+    sensors.measure(s, p, 9e-7, 0.0, 2e6, 2.2e-13)            # 4.6e5 m/s if divided
+    assert {k: v for k, v in vars(s).items() if k != "sensor_age"} == \
+        {k: v for k, v in held.items() if k != "sensor_age"}
+    assert s.sensor_age == 2.2e-13
+    last = s.x_enc_last
+    sensors.measure(s, p, 4e-7, 0.0, 1e6, 1e-3)
+    assert s.sensor_count == held["sensor_count"] + 1 and s.sensor_age == 0.0
+    assert s.xdot_m_d1 == (s.x_enc_last - last) / (1e-3 + 2.2e-13)   # over the whole interval
+    assert abs(s.xdot_m_d1) < (REALISTIC["x_quantum"] + 17.2 * REALISTIC["x_noise"]) / 1e-3 \
+        + 1e-7 / 1e-3
+
+
+def test_short_steps_add_up_to_a_sample():
+    p = dict(REALISTIC)
+    s = fresh(p)
+    dt = sensors.MIN_INTERVAL / 4
+    counts = []
+    for _ in range(9):
+        sensors.measure(s, p, 0.0, 0.0, 0.0, dt)
+        counts.append(s.sensor_count)
+    assert counts == [1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 3.0, 3.0]   # one every 4th point
+
+
+def test_ideal_sensors_never_hold():
+    s = fresh(IDEAL)
+    sensors.measure(s, IDEAL, 1.5e-4, 2e-3, 3e5, 1e-13)
+    assert (s.x_m, s.xdot_m, s.p_L_m) == (1.5e-4, 2e-3, 3e5)
