@@ -38,7 +38,7 @@ by hand in OMSimulator, docs/openmodelica.md):
   with no connection it raises ``UnboundLocalError`` (or, after a connected one, silently takes
   the previous input's source); a system input connector it sets to 0 at every step unless its
   caller drives it. So an unconnected input is no connector (it keeps its start value) and the
-  System has no connectors. OMSimulator needs the component connectors it connects or reads;
+  System has no connectors. OMSimulator connects component connectors only;
 * OMSimulator (3.0) reads the SSD with literal prefixes ``ssd:``, ``ssc:``, ``oms:``, needs its
   ``org.openmodelica`` annotation (``oms:FixedStepMaster``, description ``oms-ma``, the step)
   as the System's last child, names matching ``[a-zA-Z][a-zA-Z0-9_]*``, and parameter values
