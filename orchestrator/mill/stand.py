@@ -329,5 +329,5 @@ def export_setup(fmu_dir, coil: Coil, mode: str, options: Options = Options()):
     the start values of the inputs (the consistent starts and the coil's initial inputs) and
     the coil's timed events (its target changes, its speed steps)."""
     system = stand_system(fmu_dir, coil, mode, options)
-    inputs, events, _ = run_inputs(coil, mode, stepped_speed=True)
+    inputs, events, _ = run_inputs(coil, mode)   # the speed's ramps step by step, as run does
     return system, {**consistent_starts(system, coil, mode), **inputs}, events
