@@ -1,4 +1,4 @@
-"""The compiled model core against the pure-Python one: the issue's ratios, in one run.
+"""The compiled model core against the pure-Python one: the ratios, in one run.
 
 Self-contained: builds the plant and the adaptive controller twice into a temporary folder,
 with the compiled core (``orchestrator.build.compile_core``) and with ``--pure-python``, from the
@@ -23,7 +23,7 @@ disturbs):
 The children of the two cores alternate for ``--rounds`` rounds. The sweep's samples per second
 on one Dask worker (``agc-cosim sweep``'s loop) are measured for both cores after that.
 
-Targets (issue 15): a_compiled / b <= 1.0; (a_compiled - b'_compiled) / e <= 1.3.
+Ratios: a_compiled / b (the FMU loop against the plain-Python loop) and (a_compiled - b'_compiled) / e (the FMI layer's overhead against the empty pythonfmu loop).
 
 Run: ``.venv/bin/python benchmarks/bench_core.py [--repeats 5] [--rounds 2] [--samples 16]
 [--no-sweep]`` (about 3 minutes).

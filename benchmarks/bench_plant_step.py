@@ -10,7 +10,7 @@ for this tree and for a baseline revision (``--baseline REV``, default ``HEAD~1`
 ``fmu_common`` and ``fmu_plant`` are taken with ``git archive`` into a temporary folder, loaded
 and built from there), the runs of both interleaved in this one process, and the ratios
 this/baseline. The baseline is run only on the cases it survives (``--baseline-cases``): the
-plant before issue 13 hangs at 7e5 N and overflows at 1 MN.
+plant before its bounded step control hung at 7e5 N and overflowed at 1 MN.
 
 Run: ``.venv/bin/python benchmarks/bench_plant_step.py [--baseline REV] [--repeats 5]``.
 """
@@ -46,7 +46,7 @@ CASES = {
     # the work bound: the first step is refused (Discard) after MAX_SUBSTEPS substeps
     "1 GN from rest (refused)": ((0.0, 0.0, 0.0, 0.0), (0.0, 1e9, 0.0, 0.0), 0.001),
 }
-#: the cases the plant before issue 13 survives (7e5 N from rest hung it, 1 MN overflowed)
+#: the cases the plant before its bounded step control survived (7e5 N from rest hung it, 1 MN overflowed)
 BASELINE_CASES = ("nominal 1 V from rest", "nominal 1 V, 50 kN", "100 kN from rest",
                   "k_load 3e9 N/m, 200 kN")
 

@@ -360,17 +360,18 @@ class SlaveCore:
         try:
             if not self.validate():
                 self.initialize()
-            else:
-                self._no_outputs()
         except Exception:  # reported at ExitInitializationMode, which runs the same code
             pass
 
     def _no_outputs(self) -> None:
-        """Impossible parameters: every output is NaN, not a plausible number. pythonfmu cannot
-        return an error status from ExitInitializationMode (an exception there becomes Fatal
-        and frees the instance), and its binary drops every log message, errors included, when
-        the host turned logging off; a host that reads the outputs then sees NaN instead of the
-        zeros of an FMU that never ran, and each doStep returns Discard with the reason."""
+        """Impossible parameters at ExitInitializationMode: every output is NaN, not a plausible
+        number. pythonfmu cannot return an error status from ExitInitializationMode (an
+        exception there becomes Fatal and frees the instance), and its binary drops every log
+        message, errors included, when the host turned logging off; a host that reads the
+        outputs then sees NaN instead of the zeros of an FMU that never ran, and each doStep
+        returns Discard with the reason. (Read in initialization mode, while a host may still be
+        setting parameters, the outputs are left as they are: FMUs initialised before this one
+        must not refuse its outputs for what is this one's fault.)"""
         for spec in self.OUTPUTS:
             setattr(self, spec.name, math.nan)
 

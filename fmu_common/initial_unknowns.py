@@ -27,7 +27,7 @@ import math
 import random
 
 #: generic points: how many, and the seed they are drawn from
-POINTS = 24
+POINTS = 48   # 24 missed the roll stand's line load against gamma_c (contact is rare)
 SEED = 20250618
 #: magnitudes a known with a zero default takes at the generic points (cycled): a dead band,
 #: a Stribeck velocity or a quantum each show at one of them

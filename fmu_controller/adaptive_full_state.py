@@ -119,7 +119,7 @@ saturates, ~1 mm off); the predictor in a Gauss-Seidel master (a sample too earl
 setting must match the master. Cost: one 3-row map and a second friction estimate, about 1.7 of
 12 us per sample.
 
-Gains (``GAIN_SETS["full_state"]``, the default before issue 12, measured on the closed loop of
+Gains (``GAIN_SETS["full_state"]``, the default before the reference-model law, measured on the closed loop of
 ``orchestrator.experiment.direct`` with ideal sensors; radii and the
 kappa comparison with the one-step load estimate, omega_L = 1e9 rad/s):
 k1, k2, k3 = 120, 250, 410 1/s (the paper's ratios x10): on the loop's linear core

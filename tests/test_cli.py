@@ -219,7 +219,7 @@ def test_stale_fmus_in_dist_are_rebuilt_and_in_fmus_dir_are_reported(capsys, fmu
     assert (tmp_path / "dist" / f"{PLANT}.fmu").stat().st_mtime == 1.0
 
 
-# ---- regressions of issue 13: one line and exit 2, never a traceback or a silent run -------
+# ---- regressions: one line and exit 2, never a traceback or a silent run ----------------
 def scenario_file(tmp_path, data, name="custom.json"):
     path = tmp_path / name
     path.write_text(json.dumps(data))

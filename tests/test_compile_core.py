@@ -242,7 +242,7 @@ def compiler_runs(monkeypatch):
     monkeypatch.setattr(compile_core, "_CACHE", {})
     monkeypatch.setattr(compile_core, "_run_compiler", spy)
     monkeypatch.setattr(compile_core, "COMPILED_ONLY", {
-        "fmu_common": ("floats.py",), "fmu_plant": ("electrodes.py",),
+        "fmu_common": ("floats.py",), "fmu_plant": ("mill_sensors.py",),
         "fmu_controller": ("pid.py",)})
     return runs
 
@@ -252,7 +252,7 @@ def test_a_build_compiles_each_module_once_for_every_fmu_and_both_fmi_versions(c
                                                                                tmp_path):
     with compile_core.Core() as core:
         paths = build.build_all(tmp_path, fmi="both", core=core)
-    assert compiler_runs == [["fmu_common.floats", "fmu_plant.electrodes",
+    assert compiler_runs == [["fmu_common.floats", "fmu_plant.mill_sensors",
                               "fmu_controller.pid"]]  # one run, each module once
     assert len(paths) == 2 * len(build.FMUS)
     bundled = {}  # module -> the bytes of its extension in each FMU

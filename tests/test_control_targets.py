@@ -1,4 +1,4 @@
-"""The control targets (issue 12) for the adaptive controller at its defaults, in every master.
+"""The control targets for the adaptive controller at its defaults, in every master.
 
 Loop of :func:`orchestrator.experiment.direct.simulate` (plant by RK4, controller sampled every 1 ms with
 zero-order hold) in its three couplings: Gauss-Seidel controller-then-plant, Gauss-Seidel
@@ -34,7 +34,7 @@ TOL = 1e-6                 # |e| < 1 um
 SEEDS = (1, 2, 3)
 LAWS = {"adaptive": adaptive, "pid": pid}
 FRICTION = ("sigma0", "sigma1", "sigma2", "F_c", "F_s")
-#: issue 12's targets
+#: the control targets
 PEAK, SETTLED_FROM, DRIVE_STD = 2e-6, 1.0, 10e-3
 LOAD, F_LOAD, T_LOAD, LOAD_PEAK, LOAD_BACK = "load", 2e5, 2.5, 36e-6, 0.1
 SINE_RMS = 1e-6

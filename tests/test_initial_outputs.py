@@ -26,16 +26,17 @@ def test_outputs_read_in_initialization_mode_follow_the_inputs():
     assert slave.get_real([var(slave, "F")])[0] == F
 
 
-def test_bad_parameters_give_no_plausible_initial_outputs():
-    """Impossible parameters: the outputs read in initialization mode are NaN, not the zeros
-    of a stand that never rolled (a host that passes them on sees no number to trust)."""
+def test_bad_parameters_leave_the_initial_outputs_alone_and_nan_after_the_exit():
+    """In initialization mode (a host may still be setting parameters) the outputs stay as they
+    are; once ExitInitializationMode has refused the parameters they are NaN, not the zeros of
+    a stand that never rolled."""
     slave = RollStand(instance_name="test")
     slave.setup_experiment(0.0)
     slave.set_real([var(slave, "M")], [-1.0])
     slave.enter_initialization_mode()
+    assert slave.get_real([var(slave, "F")]) == [0.0]
+    slave.exit_initialization_mode()
     assert all(v != v for v in slave.get_real([var(slave, "F"), var(slave, "h")]))
-    slave.set_real([var(slave, "M")], [5e9])   # put right before the exit: numbers again
-    assert slave.get_real([var(slave, "F")])[0] == 0.0
 
 
 def test_the_delay_buffer_is_in_the_state_and_copied():

@@ -75,7 +75,7 @@ def test_ecos_runs_the_exported_ssp_with_a_plain_init(exported, parameter_set):
 
 
 def test_the_launcher_refuses_an_environment_without_the_preload(exported, monkeypatch):
-    """Regression (issue 13): ecos without libpython preloaded segfaults (exit 139) with no
+    """Regression: ecos without libpython preloaded segfaults (exit 139) with no
     message; the project's launcher says what is missing instead of starting it."""
     archive, scenario, _ = exported
     env = hosts.host_environment()

@@ -1,4 +1,4 @@
-"""Issue 12's step targets for the adaptive controller at its defaults in ecos (Vico ecos,
+"""The control step targets for the adaptive controller at its defaults in ecos (Vico ecos,
 via ecospy): a Jacobi master, nothing set for its coupling.
 
 ecos applies a parameter set of an SSP only when one is named at ``init``; the exported ``.ssp``

@@ -162,7 +162,7 @@ def test_two_loops_in_one_execution_are_independent(fmu_dir):
 
 
 def test_libcosim_runs_the_exported_scenario(fmu_dir, tmp_path):
-    """Regression (issue 13): export-ssp dropped a scenario's events, so the loop in the .ssp
+    """Regression: export-ssp dropped a scenario's events, so the loop in the .ssp
     never left x = 0. The OSP scenario file written next to the archive (events at t = 0 and
     during the run, ``end`` at the stop time) makes libcosim run the project's Jacobi loop."""
     from libcosimpy.CosimManipulator import CosimManipulator
@@ -206,8 +206,7 @@ def test_realistic_loop_from_the_exported_ssp_meets_the_targets(fmu_dir, tmp_pat
     """The adaptive loop exported with the realistic sensor set, loaded by libcosim from the
     .ssp with a plain initialisation (nothing set by hand): it ends where the project's Jacobi
     master ends (to rounding: libcosim's nanosecond clock gives step sizes a rounding off
-    1 ms, which the exact discretisations see), and that run meets the step targets of issue
-    12."""
+    1 ms, which the exact discretisations see), and that run meets the control step targets."""
     import numpy as np
 
     from fmu_plant import sensors

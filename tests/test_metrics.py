@@ -73,7 +73,7 @@ def test_limit_cycle_on_constructed_signals():
 
 
 def test_noise_is_not_a_limit_cycle():
-    """Regression (issue 13): sensor noise through a stable loop swings v by far more than
+    """Regression: sensor noise through a stable loop swings v by far more than
     LC_V_PP and changes its sign every few samples, but repeats nothing."""
     rng = np.random.default_rng(0)
     t_from = T[-1] - 0.5
@@ -88,7 +88,7 @@ def test_noise_is_not_a_limit_cycle():
 
 
 def test_a_moving_reference_is_not_scored_as_a_limit_cycle():
-    """Regression (issue 13): an error that follows a sine set-point, or a step still being
+    """Regression: an error that follows a sine set-point, or a step still being
     shaped, is the forced response; the old score called it a limit cycle."""
     x_d = 0.25e-3 * (1 - np.cos(2 * np.pi * 0.5 * T))
     e = 5e-6 * np.sin(2 * np.pi * 0.5 * T + 0.3) + 1e-6 * np.sin(2 * np.pi * 1.5 * T)
@@ -103,7 +103,7 @@ def test_a_moving_reference_is_not_scored_as_a_limit_cycle():
 
 
 def test_a_long_communication_step_is_judged_on_enough_samples():
-    """Regression (issue 13): at a 0.3 s step the last 0.5 s hold two samples; the bang-bang
+    """Regression: at a 0.3 s step the last 0.5 s hold two samples; the bang-bang
     loop (+-10 V, e from -0.3 to 2.2 mm) must still score as a limit cycle."""
     t = np.linspace(0.0, 3.0, 11)
     e = np.array([0, -0.176, 2.021, -0.355, 2.081, -0.231, 2.214, -0.096, 1.51, -0.8, 1.645]) * 1e-3
@@ -115,7 +115,7 @@ def test_a_long_communication_step_is_judged_on_enough_samples():
 
 
 def test_empty_windows_give_nan_not_an_error():
-    """Regression (issue 13): an F_load event at t = 0 leaves nothing before the load:
+    """Regression: an F_load event at t = 0 leaves nothing before the load:
     settle_time raised IndexError."""
     assert math.isnan(metrics.settle_time([], []))
     m = metrics.closed_loop(T, np.zeros(T.size), np.zeros(T.size), np.zeros(T.size), t_load=0.0)
@@ -163,7 +163,7 @@ def test_tables():
 
 @pytest.mark.parametrize("controller", ["PidController", "BacksteppingController"])
 def test_real_loops_on_a_sine_set_point_are_not_limit_cycles(fmu_dir, controller):
-    """Regression (issue 13): PID and backstepping following a 0.5 Hz sine were scored
+    """Regression: PID and backstepping following a 0.5 Hz sine were scored
     "limit cycle: yes". A noisy measurement of the same stable PID loop is not one either."""
     from conftest import require_fmu
     from orchestrator.master.system import agc_system

@@ -171,7 +171,7 @@ def test_large_loads_match_the_stiff_reference(start, u):
 
 
 @pytest.mark.parametrize("F_load", [7e5, 8e5, 9e5, 1e6, 1.5e6, -2e6, 1e8])
-def test_the_issue_cases_from_rest_settle_on_the_leakage_flow(F_load):
+def test_loaded_cases_from_rest_settle_on_the_leakage_flow(F_load):
     """Held from rest at v = 0 the load pressure settles at F_load / A_c (plus friction), and
     the leakage C_t p_L lets the piston creep in at C_t p_L / A_c."""
     x = held_steps((0.0, 0.0, 0.0, 0.0), (0.0, F_load), 0.3)[-1]

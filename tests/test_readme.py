@@ -1,4 +1,5 @@
-"""The README is part of the interface: its parameter table and commands match the code."""
+"""The README and the plant's page are part of the interface: the parameter table (docs/plant.md)
+and the commands match the code."""
 import re
 
 import pytest
@@ -7,17 +8,19 @@ from pathlib import Path
 from fmu_plant import physics
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+PLANT_DOC = (Path(__file__).resolve().parent.parent / "docs" / "plant.md").read_text()
 CI = (Path(__file__).resolve().parent.parent / ".ci" / "run").read_text()
 
 
 def table_rows():
-    return {m.group(1): m.group(2) for m in re.finditer(r"^\| `(\w+)` \| [^|]+ \| ([^|]+) \|", README, re.M)}
+    return {m.group(1): m.group(2)
+            for m in re.finditer(r"^\| `(\w+)` \| [^|]+ \| ([^|]+) \|", PLANT_DOC, re.M)}
 
 
 def test_every_plant_parameter_is_documented_with_its_default():
     rows = table_rows()
     for spec in physics.PARAMETERS:
-        assert spec.name in rows, f"{spec.name} missing from the README's parameter table"
+        assert spec.name in rows, f"{spec.name} missing from docs/plant.md's parameter table"
         assert float(rows[spec.name]) == spec.start, spec.name
 
 

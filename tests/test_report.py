@@ -194,7 +194,7 @@ def test_figures_exist_and_are_png(quick):
 
 
 def test_every_file_the_report_cites_exists(quick):
-    """Regression (issue 13): the report cited CONTROL-NOTES.md, which is not in the
+    """Regression: the report cited CONTROL-NOTES.md, which is not in the
     repository. Every file name it mentions must be a file of the repository (or one it wrote,
     such as its figures)."""
     from conftest import ROOT

@@ -1,5 +1,5 @@
 """The cases of the control-performance report (orchestrator/studies/report_cases.py), without FMUs:
-configurations and their labels, the plan, the targets of issue 12, the measures on constructed
+configurations and their labels, the plan, the control targets, the measures on constructed
 signals and the number formats. The report itself (through the FMUs) is tests/test_report.py.
 """
 from __future__ import annotations
@@ -106,17 +106,17 @@ def test_quick_plan_has_the_nominal_run_of_every_controller():
     assert len(set(runs)) == len(runs)
 
 
-def test_full_plan_has_issue_12s_cases_in_every_master():
+def test_full_plan_has_the_control_cases_in_every_master():
     runs = rc.plan(quick=False)
     errors = [rc.Case(s, f) for f in rc.model_errors(quick=False) for s in ("step-up", "step-down")]
-    issue = [rc.Case(s) for s in ("step-up", "step-down", "load-step", "sine")]
+    control = [rc.Case(s) for s in ("step-up", "step-down", "load-step", "sine")]
     for coupling in rc.MASTERS:
         for controller in CONTROLLERS:
             c = rc.Config(controller, "default", coupling, "realistic")
-            assert all((c, k) in runs for k in issue), c.label
+            assert all((c, k) in runs for k in control), c.label
         adaptive = rc.Config("adaptive", "default", coupling, "realistic")
         assert all((adaptive, k) in runs for k in errors), coupling
-        assert all((rc.Config("adaptive", "default", coupling), k) in runs for k in issue)
+        assert all((rc.Config("adaptive", "default", coupling), k) in runs for k in control)
     pid = rc.Config("pid", "default", "gauss-seidel", "realistic")
     assert all((pid, k) in runs for k in errors)
     for gains in ("full_state", "paper_structure", "paper"):

@@ -77,7 +77,7 @@ def test_system_start_values_win_over_the_scenario(fmu_dir, p_controller_fmu):
 
 
 def test_a_run_leaves_the_system_as_it_was(fmu_dir, p_controller_fmu):
-    """Regression (issue 13): step-down stored x_start = 0.5 mm on the system, so step-up on
+    """Regression: step-down stored x_start = 0.5 mm on the system, so step-up on
     the same system started at 0.5 mm."""
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu)
     before = {n: dict(c.start_values) for n, c in system.components.items()}

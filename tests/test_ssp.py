@@ -115,7 +115,7 @@ def test_missing_fmu_and_bad_start_value(fmu_dir, p_controller_fmu, tmp_path):
 
 
 def test_libcosim_loads_and_runs_it(archive):
-    """The test target of the issue: libcosim applies the parameter sets and steps the loop."""
+    """libcosim applies the parameter sets and steps the loop."""
     pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver

@@ -166,7 +166,7 @@ def test_every_fmu_holds_through_a_rounding_remainder(harnesses, name):
 
 
 def test_the_encoder_quotient_over_a_remainder_is_held_not_divided(harnesses):
-    """The issue's case, on the plant alone: 2.2e-13 s after a 1 ms sample the realistic
+    """OMSimulator's case, on the plant alone: 2.2e-13 s after a 1 ms sample the realistic
     encoder reports the last quotient, not a count divided by 2.2e-13 s (4.6e5 m/s)."""
     plant = start(harnesses("AgcPlant", "plant"), v=1.0, **REALISTIC)
     for _ in range(50):

@@ -213,7 +213,7 @@ def test_run_on_lent_instances_reset_between_runs(fmu_dir, p_controller_fmu):
 
 
 def test_a_start_value_the_fmu_refuses_stops_the_run(fmu_dir, p_controller_fmu):
-    """Regression (issue 13): ``--set plant.x=1`` (an output) was only logged by the FMU
+    """Regression: ``--set plant.x=1`` (an output) was only logged by the FMU
     (fmi2SetReal cannot fail in pythonfmu) and the run went on."""
     system = agc_system(require_fmu(fmu_dir, "AgcPlant"), p_controller_fmu,
                         plant_start={"x": 1.0})

@@ -1,4 +1,4 @@
-"""The control-performance report (issues 7, 12): ``agc-cosim report`` writes ``docs/results.md``.
+"""The control-performance report: ``agc-cosim report`` writes ``docs/results.md``.
 
 ``agc-cosim report [--fmus DIR] [--output docs/results.md] [--figures docs/figures] [--quick]
 [--csv-dir DIR] [--jobs N]`` runs every case through the FMUs with the project's master (the
@@ -76,7 +76,7 @@ class Report:
         return max(values) if values else math.nan
 
     def targets(self, sensors: str) -> list[str]:
-        """Issue 12's targets for the adaptive controller at its defaults, one row per master."""
+        """The control targets for the adaptive controller at its defaults, one row per master."""
         rows = []
         for coupling in MASTERS:
             a = Config("adaptive", "default", coupling, sensors)

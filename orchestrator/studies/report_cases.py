@@ -1,5 +1,5 @@
 """The cases of the control-performance report (``agc-cosim report``): what is run, how each
-run is measured against issue 12's targets (issue 7's for the paper's comparison), and the runs
+run is measured against the control targets (the paper's comparison's for its own), and the runs
 themselves (in worker processes).
 
 The measures are :mod:`orchestrator.experiment.metrics`' (one definition for ``run``, ``report`` and
@@ -26,7 +26,7 @@ from orchestrator.master.fmi import CosimError
 
 TOL = metrics.TOLERANCE            # |e| < 1 um: settled
 SETTLE_BY = {"step-up": 2.0, "step-down": 2.2}   # the paper's settle times (Section 4)
-#: issue 12's targets (every master, ideal and realistic sensors, 1 ms)
+#: the control targets (every master, ideal and realistic sensors, 1 ms)
 PEAK_MAX = 2e-6                    # step peak |e|, m
 SETTLED_FROM = 1.0                 # |e| < 1 um from, s
 DRIVE_STD_MAX = 10e-3              # V, standard deviation of v at rest (last second)
@@ -107,18 +107,18 @@ def model_errors(quick: bool) -> list[tuple]:
 
 
 def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
-    """Issue 12's cases in every master with realistic and ideal sensors, the model errors
+    """The control cases in every master with realistic and ideal sensors, the model errors
     (adaptive in every master with realistic sensors, the PID beside it in one), the paper's
     gain sets (ideal sensors, Gauss-Seidel) and a minute of steps for the estimates' figure."""
     nominal = [Case("step-up"), Case("step-down")]
-    issue = nominal + [Case("load-step"), Case("sine")]
+    control = nominal + [Case("load-step"), Case("sine")]
     errors = [Case(s, f) for f in model_errors(quick) for s in ("step-up", "step-down")]
     if quick:
         return ([(Config(c, "default", sensors="realistic"), k) for c in builder.CONTROLLERS
                  for k in nominal[:1]]
                 + [(Config("adaptive", "default", sensors="realistic"), Case("load-step"))]
                 + [(Config("adaptive", "default", "jacobi", "realistic"), k)
-                   for k in issue + errors[:1]]
+                   for k in control + errors[:1]]
                 + [(Config("adaptive", "default"), k) for k in nominal[:1]])
     # the minute-long runs first: the pool's workers then finish together
     runs = [(Config("adaptive", "default", "jacobi", "realistic"), Case("steps-60s")),
@@ -126,10 +126,10 @@ def plan(quick: bool, has_delay: bool = True) -> list[tuple[Config, Case]]:
              Case("steps-60s", (("break points", 0.7),)))]
     for coupling in MASTERS:
         runs += [(Config(c, "default", coupling, "realistic"), k) for c in builder.CONTROLLERS
-                 for k in issue]
+                 for k in control]
         runs += [(Config("adaptive", "default", coupling, "realistic"), k) for k in errors]
         runs += [(Config(c, "default", coupling), k) for c in builder.CONTROLLERS
-                 for k in issue if c == "adaptive" or coupling == "gauss-seidel"]
+                 for k in control if c == "adaptive" or coupling == "gauss-seidel"]
     runs += [(Config("pid", "default", "gauss-seidel", "realistic"), k) for k in errors]
     configs = [Config("adaptive", g) for g in ("full_state", "paper_structure", "paper")] + [
         Config("backstepping", "paper"), Config("pid", "paper")]
@@ -158,7 +158,7 @@ def run_metrics(t, x, x_d, v, t_load=None) -> dict:
 
 
 def passes(kind: str, scenario: str, m: dict) -> bool:
-    """Issue 12's target for a run of ``kind`` (nominal, model error, load, sine)."""
+    """The control target for a run of ``kind`` (nominal, model error, load, sine)."""
     if kind == "load":
         return (m["load_peak_abs_e_m"] <= LOAD_PEAK and m["load_recovery_s"] <= LOAD_RECOVERY
                 and not m["limit_cycle"])
