@@ -34,9 +34,15 @@ Writes ``x_ref`` of the position controller. Three modes (``mode``):
    slow term ``b`` is the monitor; the harmonic term at the backup roll's revolution is the
    eccentricity. ``r`` depends on the piston only through model errors (``M_model``,
    springback), so the estimate is nearly an open regression and its rates are limited by the
-   noise they let through, not by stability: ``g_bias = g_ecc`` = 1 1/s. The estimates learn
-   only once the gauge sees material rolled after the start (before, it reads the steady
-   strip threaded in before t = 0).
+   noise they let through. Noise here is delayed too: what the estimate learns from the gauge's
+   (and, through the gaugemeter, the load cell's) error at ``t - tau`` it adds to the strip at
+   ``t``, so at frequencies near ``1/(2 tau)`` a fast estimate adds the error a second time.
+   Measured on coil-30 (docs/mill.md), the largest gain from the gauge's noise to the exit
+   thickness is 1.56 at ``g = 1 1/s`` (``g tau = 2``, amplified) and 0.89 at ``g = 0.5 1/s``:
+   ``g_bias = g_ecc = 0.5 1/s``. A slow rate learns slowly at the start, so the rates start at
+   ``g_start = 1 1/s`` and fall as ``1/t`` to their own (the estimate is the running mean of
+   what the gauge has seen until then). The estimates learn only once the gauge sees material
+   rolled after the start (before, it reads the steady strip threaded in before t = 0).
 
 The trap of gaugemeter AGC: a backup-roll eccentricity ``e`` opens the gap without changing the
 measured position, the force falls and the gaugemeter reads a thinner strip; the loop closes the
@@ -69,8 +75,10 @@ PARAMETERS = (
     Var("feedforward", "1", 0.0, "AGC modes: 1 adds the set-up step of a target change to the "
                                  "integral; 0 leaves it to the integral", "nonnegative"),
     Var("Ki_gm", "1/s", 12.0, "Integral gain of the gaugemeter loop", "nonnegative"),
-    Var("g_bias", "1/s", 1.0, "Rate of the monitor (bias) estimate", "nonnegative"),
-    Var("g_ecc", "1/s", 1.0, "Rate of the eccentricity estimate", "nonnegative"),
+    Var("g_bias", "1/s", 0.5, "Rate of the monitor (bias) estimate", "nonnegative"),
+    Var("g_ecc", "1/s", 0.5, "Rate of the eccentricity estimate", "nonnegative"),
+    Var("g_start", "1/s", 1.0, "Rate the monitor's estimates start at, falling as 1/t to "
+        "g_bias, g_ecc (0: the steady rates from the start)", "nonnegative"),
 )
 INPUTS = (
     Var("h_ref", "m", 124e-6, "Exit-thickness target"),
@@ -93,6 +101,7 @@ STATES = (
     Var("a_cos", "m", 0.0, "Eccentricity estimate, cosine coefficient"),
     Var("s_first", "m", 0.0, "Strip position at the start: the gauge sees rolled material "
                              "once s_strip - gauge_distance_model passes it"),
+    Var("t_learn", "s", 0.0, "Time the monitor has learnt from rolled material"),
 )
 
 
@@ -119,7 +128,7 @@ def set_up(p, h_ref) -> float:
 
 def reset(s, p, delay) -> None:
     """At rest: no correction yet; the buffer starts as if the strip had been steady."""
-    s.x_agc = s.a_sin = s.a_cos = s.bias_hat = s.ecc_hat = 0.0
+    s.x_agc = s.a_sin = s.a_cos = s.bias_hat = s.ecc_hat = s.t_learn = 0.0
     s.s_first = s.s_strip
     s.h_gm = gaugemeter(p, s.x, s.F_m)
     s.h_est = s.h_gm
@@ -143,10 +152,15 @@ def update(s, p, delay, t, dt) -> None:
         use_ecc = p["ecc_comp"] == 1.0
         predicted = s.bias_hat + ((s.a_sin * sin_d + s.a_cos * cos_d) if use_ecc else 0.0)
         err = residual - predicted
-        s.bias_hat += p["g_bias"] * dt * err
+        # the rates start high and fall as 1/t to their own (the running mean of what the gauge
+        # has seen so far), so the first revolutions teach fast and the steady ones slowly
+        s.t_learn += dt
+        start = 1.0 / (s.t_learn + 1.0 / p["g_start"]) if p["g_start"] > 0.0 else 0.0
+        s.bias_hat += max(p["g_bias"], start) * dt * err
         if use_ecc:
-            s.a_sin += 2.0 * p["g_ecc"] * dt * err * sin_d
-            s.a_cos += 2.0 * p["g_ecc"] * dt * err * cos_d
+            g_ecc = max(p["g_ecc"], start)
+            s.a_sin += 2.0 * g_ecc * dt * err * sin_d
+            s.a_cos += 2.0 * g_ecc * dt * err * cos_d
             phi = omega * s.s_strip
             s.ecc_hat = s.a_sin * math.sin(phi) + s.a_cos * math.cos(phi)
         correction = s.bias_hat + s.ecc_hat

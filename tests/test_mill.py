@@ -30,7 +30,7 @@ def test_the_systems_wire_the_measured_signals_and_the_chosen_controller(tmp_pat
     s = mill.setup(COIL)
     starts = adaptive.components["controller"].start_values
     assert starts["k_load"] == pytest.approx(s["k_F"]) and starts["ref_omega"] == 300.0
-    assert adaptive.components["gauge"].start_values["Ki_gm"] == 40.0
+    assert adaptive.components["gauge"].start_values["Ki_gm"] == 25.0
     pid = mill.stand_system(tmp_path, COIL, "gaugemeter", mill.Options(controller="pid"))
     assert pid.components["controller"].path.name == "PidController.fmu"
     assert not any(t == "controller.F_load" for _, t in pid.connections)

@@ -29,7 +29,7 @@ The stand's position controller and the gauge loop it allows (:data:`TUNING`):
 * ``adaptive``: the adaptive controller told the load it works against (its step 7): the load
   cell's force on ``F_load`` and the gap's stiffness ``k_load = M (1 + G)`` of the pass set-up
   (``G = dh/dx``), its prefilter at 300 rad/s, and in the monitor mode a gauge loop of
-  ``Ki_gm = 40 1/s``.
+  ``Ki_gm = 25 1/s``.
 
 Why those numbers. The gauge loop is an integrator ``Ki_gm/s`` around the position loop
 ``T(s)`` (x_ref to x); at its crossover ``Ki_gm`` it keeps a phase margin of ``90 degrees - arg
@@ -37,13 +37,18 @@ T(j Ki_gm)``. The prefilter ``omega^4/(s + omega)^4`` lags by ``4 atan(Ki_gm/ome
 adds its own loop's lag (crossover 67 1/s): 27 + 10 degrees at 12 1/s and 100 rad/s, a margin
 of 53 degrees (25 1/s overshoots a target change, 40 1/s is unstable: fmu_controller.gauge).
 The adaptive controller's feedforward tracks its reference to a fraction of a micrometre, so
-its prefilter is the lag that is left: at 300 rad/s, 30 degrees at 40 1/s, a margin of 60
-degrees. Faster than about 500 rad/s the reference's derivatives reach the stand's hydraulic
-mode (about 2.5 krad/s with the gap's stiffness beside the oil column), which the feedforward
-then excites. The gaugemeter mode keeps 12 1/s for both: it cannot see the eccentricity, and
-a faster loop passes it on to the strip more fully (the classic trap); the monitor mode takes
-the eccentricity out first, and there the faster gauge loop is what the paper's controller is
-worth for thickness.
+its prefilter is the lag that is left: at 300 rad/s, 30 degrees at 40 1/s (a margin of 60
+degrees), 19 degrees at 25 1/s. Faster than about 500 rad/s the reference's derivatives reach
+the stand's hydraulic mode (about 2.5 krad/s with the gap's stiffness beside the oil column),
+which the feedforward then excites. The margin allows 40 1/s; the sensors ask for less: the
+gaugemeter passes the load cell's error on to the gap below its bandwidth (it cannot tell it
+from a change of the gap), a noise that grows as the square root of ``Ki_gm``, and against a
+realistic load cell (0.1 % of 1 MN) 25 1/s balances the coating weight the loop rejects with
+the noise it lets through on the shipped coils (docs/mill.md has the result and the noise
+transfer; tests/test_mill_targets.py holds it). The gaugemeter mode keeps 12 1/s for both: it
+cannot see the eccentricity, and a faster loop passes it on to the strip more fully (the
+classic trap); the monitor mode takes the eccentricity out first, and there the faster gauge
+loop is what the paper's controller is worth for thickness.
 """
 from __future__ import annotations
 
@@ -64,7 +69,7 @@ from orchestrator.mill.coil import Coil
 POSITION_CONTROLLERS = {"adaptive": "AdaptiveBacksteppingController", "pid": "PidController"}
 #: the stand's tuning of each position controller (module docstring): its own start values
 #: and the gauge controller's in each mode that changes them
-TUNING = {"adaptive": {"controller": {"ref_omega": 300.0}, "monitor": {"Ki_gm": 40.0}},
+TUNING = {"adaptive": {"controller": {"ref_omega": 300.0}, "monitor": {"Ki_gm": 25.0}},
           "pid": {"controller": {"ref_omega": 100.0}}}
 ORDER = ("controller", "force", "gauge", "stand", "plant")
 FIXED_GAP_WIRING = (

@@ -226,9 +226,10 @@ def generate(fmu_dir, output: Path, jobs: int = 2, coils=None) -> dict:
                      f"{report[coil.name]['ratio']['adaptive']:.2f} |")
     lines += ["", "Exit thickness 2 sigma, worst of the seeds. The adaptive controller's "
               "feedforward, told the roll force and the gap's stiffness, follows its reference "
-              "closely enough for a gauge loop three times faster than the PID allows (Ki_gm "
-              "40 against 12 1/s: `orchestrator/mill/stand.py` derives both from the phase "
-              "margin), and the faster gaugemeter rejects more of the coating weight. With the "
+              "closely enough for a gauge loop twice as fast as the PID allows (Ki_gm 25 "
+              "against 12 1/s at more phase margin: `orchestrator/mill/stand.py` derives both, "
+              "and why the load cell's noise asks for no faster), and the faster gaugemeter "
+              "rejects more of the coating weight. With the "
               "gap held (position only) the strip sets the thickness and both controllers give "
               "the same; the gaugemeter alone cannot see the eccentricity, so both run it at "
               "12 1/s.", ""]
