@@ -166,13 +166,16 @@ def noise_section(coil, results: list[dict], figures: Path) -> tuple[list[str], 
                                                    for c in CONTROLLERS) + " |")
     lines += ["", f"![noise transfer](figures/{figure.name})", "",
               "The gain from each sensor's noise to the exit thickness (adaptive controller; "
-              "the ideal run's thickness taken off, Welch spectra). The load cell's error passes "
-              "on in full below the gaugemeter loop's bandwidth (a gaugemeter cannot tell a "
-              "force reading's error from a change of the gap), with a largest gain of "
-              f"{gains['load cell']:.2f}, and is attenuated above it; the gauge's noise reaches "
-              "the gap only through the monitor's slow estimates, with a largest gain of "
-              f"{gains['thickness gauge']:.2f} at the lowest frequencies and a fall of two "
-              "decades by 10 Hz. Neither loop amplifies a sensor's noise beyond that.", ""]
+              "the ideal run's thickness taken off, Welch spectra). The gauge's noise reaches "
+              "the gap only through the monitor's slow estimates, attenuated at every frequency "
+              f"(largest gain {gains['thickness gauge']:.2f}, at the lowest frequencies). The "
+              "load cell's error passes on in full below the gaugemeter loop's bandwidth (a "
+              "gaugemeter cannot tell a force reading's error from a change of the gap) and is "
+              "attenuated above it; near 1/(2 tau), where the gauge sees it again half a period "
+              "late, the monitor adds its delayed copy (largest gain "
+              f"{gains['load cell']:.2f}, at the lowest frequencies). That is the price of the "
+              "gaugemeter's speed, and why the gauge loop runs no faster than the load cell "
+              "allows (`orchestrator/mill/stand.py`).", ""]
     return lines, {"spread": spread, "gains": gains}
 
 
