@@ -9,9 +9,9 @@ import time
 from pathlib import Path
 
 from orchestrator import build as builder
-from orchestrator.cli.options import experiment_arguments, sensors_argument
+from orchestrator.cli.options import (experiment_arguments, parameters_argument, sensors_argument,
+                                      start_values)
 from orchestrator.cli.registry import command, warn_once
-from orchestrator.experiment.checks import parse_set
 from orchestrator.experiment.loop import gain_set, loop_system, sensor_set
 from orchestrator.master.fmi import CosimError, close_matches
 from orchestrator.master.system import check_grid
@@ -28,8 +28,8 @@ def simulate(args, controller: str, fmu_dir: Path):
     from orchestrator.experiment import checks, metrics, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
-    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling,
-                         getattr(args, "sensors", None) or scenario.sensors)
+    system = loop_system(fmu_dir, controller, start_values(args, controller), args.gains,
+                         args.coupling, getattr(args, "sensors", None) or scenario.sensors)
     checks.check_against_fmus(system, scenario)
     warn_once(checks.step_warning(system, args.step or scenario.step_size))
     result = scenario.run(system, step_size=args.step, stop_time=args.stop_time,
@@ -45,7 +45,7 @@ def check_experiment(args, controllers) -> tuple[float, float]:
 
     scenario = scenarios.load(args.scenario)
     times = checks.check_static(scenario, args.step, getattr(args, "stop_time", None))
-    parse_set(args.set)
+    start_values(args)
     sensor_set(getattr(args, "sensors", None))
     for controller in controllers:
         gain_set(controller, args.gains)
@@ -188,7 +188,7 @@ def _export_ssp(args):
     else:
         stop_time, step = 3.0, (1e-3 if args.step is None else args.step)
         check_grid(stop_time, step)
-    sets = parse_set(args.set)
+    sets = start_values(args, args.controller)
     gain_set(args.controller, args.gains)
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling,
@@ -243,6 +243,7 @@ def _(parser):
                              "<output>-scenario.json for libcosim)")
     parser.add_argument("--step", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
+    parameters_argument(parser)
     parser.add_argument("--gains", default=None)
     parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default="jacobi",
                         help="how the tool that loads the SSP exchanges values: jacobi (libcosim "

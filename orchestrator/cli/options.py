@@ -17,6 +17,7 @@ def experiment_arguments(parser):
     parser.add_argument("--gains", default=None, help="gain set of the law module, e.g. paper")
     parser.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     sensors_argument(parser)
+    parameters_argument(parser)
 
 
 def sensors_argument(parser):
@@ -24,3 +25,22 @@ def sensors_argument(parser):
                         help="measurement model of the plant: ideal or realistic (encoder 0.1 um, "
                              "40 kPa pressure noise; fmu_plant.sensors); default: the scenario's, "
                              "else ideal")
+
+
+def parameters_argument(parser):
+    parser.add_argument("--parameters", type=Path, default=None, metavar="FILE",
+                        help="plant parameter values from an .ssv (SSP) or .json file, e.g. "
+                             "the result of 'identify plant'; --set wins over it")
+    parser.add_argument("--controller-nominal", action="store_true",
+                        help="with --parameters: give the controller's model of the plant "
+                             "(its nominal values) the same values")
+
+
+def start_values(args, controller: str | None = None) -> dict:
+    """The ``--set`` values with the ``--parameters`` file beneath them (for ``controller``'s
+    nominal values too with ``--controller-nominal``)."""
+    from orchestrator.experiment.checks import parse_set
+    from orchestrator.experiment.parameters import with_parameters
+
+    nominal = controller if getattr(args, "controller_nominal", False) else None
+    return with_parameters(parse_set(args.set), getattr(args, "parameters", None), nominal)

@@ -8,10 +8,9 @@ from pathlib import Path
 
 from orchestrator import build as builder
 from orchestrator.cli.loop import ensure_fmus
-from orchestrator.cli.options import sensors_argument
+from orchestrator.cli.options import parameters_argument, sensors_argument, start_values
 from orchestrator.cli.registry import command
 from orchestrator.experiment import scenario as scenarios
-from orchestrator.experiment.checks import parse_set
 from orchestrator.experiment.loop import sensor_set
 from orchestrator.master.fmi import CosimError
 from orchestrator.studies import report, sampling, sweep, sweep_report
@@ -21,7 +20,7 @@ from orchestrator.studies import report, sampling, sweep, sweep_report
 def _sweep(args):
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     out = args.output_dir or Path("results") / f"sweep-{args.scenario}-{args.controller}"
-    fixed = parse_set(args.set)
+    fixed = start_values(args, args.controller)
     sensors = args.sensors or scenarios.load(args.scenario).sensors
     fixed["plant"] = {**sensor_set(sensors), **fixed.get("plant", {})}   # --set wins
     try:
@@ -55,6 +54,7 @@ def _(parser):
     parser.add_argument("--sampling", choices=sampling.SAMPLINGS, default="lhs")
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE",
                         help="start value fixed for every sample (repeatable)")
+    parameters_argument(parser)
     parser.add_argument("--gains", default=None, help="gain set of the law module")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on this Dask scheduler (default: a local process cluster)")
