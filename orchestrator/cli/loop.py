@@ -44,6 +44,9 @@ def check_experiment(args, controllers) -> tuple[float, float]:
     from orchestrator.experiment import checks, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
+    if scenario.kind == "plant":
+        raise CosimError(f"scenario {scenario.name} drives the plant alone: agc-cosim run "
+                         f"--scenario {scenario.name} --output LOG.csv")
     times = checks.check_static(scenario, args.step, getattr(args, "stop_time", None))
     start_values(args)
     sensor_set(getattr(args, "sensors", None))
@@ -89,6 +92,10 @@ def _run(args):
         from orchestrator.cli.mill import run_coil
 
         return run_coil(args)
+    if _is_plant(args.scenario):
+        from orchestrator.cli.identify import run_plant
+
+        return run_plant(args)
     if not args.controller:
         raise CosimError("run needs --controller (or a coil scenario with --mode)")
     if args.mode:
@@ -140,6 +147,13 @@ def _compare(args):
     (out / "metrics.json").write_text(metrics.to_json(table))
     print(metrics.to_markdown(table), end="")
     print(f"wrote {out}/: 3 CSVs, {figure.name}, metrics.md, metrics.json", file=sys.stderr)
+
+
+def _is_plant(name) -> bool:
+    """A plant experiment (the cylinder alone, open loop: orchestrator.identify)."""
+    from orchestrator.experiment import scenario as scenarios
+
+    return scenarios.kind_of(scenarios.find(name)) == "plant"
 
 
 def _is_coil(name) -> bool:

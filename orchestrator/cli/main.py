@@ -13,6 +13,7 @@ import logging
 import sys
 
 from orchestrator.cli import loop, mill, studies  # noqa: F401 - they register the subcommands
+from orchestrator.cli import identify  # noqa: F401 - agc-cosim identify
 from orchestrator.cli.registry import COMMANDS, WARNED
 from orchestrator.master.fmi import CosimError
 

@@ -18,7 +18,7 @@ from orchestrator.experiment.loop import sensor_set
 
 #: the set that determines every parameter of the plant's dead zone, friction, leakage and
 #: oil column (60 s of logs)
-DESIGNED = ("ident-ramps", "ident-speeds", "ident-hold", "ident-prbs", "ident-chirp")
+DESIGNED = ("ident-ramps", "ident-hold", "ident-speeds", "ident-prbs", "ident-chirp")
 
 
 def designed() -> list[str]:

@@ -7,9 +7,11 @@ built with a C compiler (``agc-cosim build``; :mod:`orchestrator.build.compile_c
 ``physics.advance`` once per logged sample, with the logged command and load held over the
 sample, exactly as the FMU's ``doStep`` does.
 
-A log starts at rest (``xdot = 0``); its initial position ``x0`` and pressure ``p0`` are
-unknowns of the fit, and the bristles start in the equilibrium of the forces,
-``sigma0 z0 = A_c p0 - F_L(0)``, held within the static friction.
+A log starts at rest (``xdot = 0``), in the equilibrium of the forces: the bristles hold what
+the pressure and the load leave, ``sigma0 z0 = f0 = A_c p0 - F_L(0)``, within the static
+friction. Its initial position ``x0`` and friction ``f0`` (and so ``p0``) are unknowns of the
+fit: a pressure off that equilibrium would be worked off within milliseconds by a motion of a
+few micrometres, a valley along which a fit would wander.
 """
 from __future__ import annotations
 
@@ -73,12 +75,12 @@ def source_physics() -> Physics:
     return Physics(physics, "source tree (pure Python)")
 
 
-def initial_state(p0: float, load0: float, params: dict, x0: float = 0.0) -> tuple:
-    """``(x0, 0, p0, z0)``: at rest, the bristles holding what the pressure and the load leave
-    (``sigma0 z0 = A_c p0 - load0``), within ``F_s``."""
-    z_max = params["F_s"] / params["sigma0"]
-    z0 = (params["A_c"] * p0 - load0) / params["sigma0"]
-    return float(x0), 0.0, float(p0), float(min(max(z0, -z_max), z_max))
+def initial_state(f0: float, load0: float, params: dict, x0: float = 0.0) -> tuple:
+    """``(x0, 0, p0, z0)``: at rest with the friction ``f0`` [N] and the load ``load0``:
+    ``sigma0 z0 = f0``, ``A_c p0 = load0 + f0`` (not clipped to the static friction, so that
+    a fit always sees a slope; beyond it the bristles slip at once)."""
+    f0 = float(f0)
+    return float(x0), 0.0, (load0 + f0) / params["A_c"], f0 / params["sigma0"]
 
 
 def simulate(physics, v, load, dt, params: dict, state0,

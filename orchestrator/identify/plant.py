@@ -13,6 +13,7 @@ excited but entangled with others, which the fit's verdicts then name.
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -23,6 +24,7 @@ from orchestrator.identify.model import Runner
 from orchestrator.identify.problem import NUISANCE_SCALE, Problem, Unknown
 from orchestrator.master.fmi import CosimError, close_matches
 
+logger = logging.getLogger(__name__)
 #: a parameter whose bound alone is wider than this (either side, 95 %) is not excited
 EXCITE_LIMIT = 0.10
 #: default bounds: this factor either side of the start (sign and domain kept)
@@ -30,7 +32,7 @@ BOUND_FACTOR = 4.0
 #: the geometry and presliding values are known or fixed by default; these may be fitted
 FITTABLE = ("V_t", "A_c", "m_c", "C_t", "beta_e", "K_m", "D_p", "sigma0", "sigma1", "sigma2",
             "F_c", "F_s", "v_s", "stribeck_exponent", "m_r", "m_l", "b_r", "b_l")
-NUISANCES = ("x0", "p0", "F0")
+NUISANCES = ("x0", "f0", "F0")
 
 
 @dataclass
@@ -101,14 +103,16 @@ def unknowns(fitted: dict, start: dict, logs, nuisances=NUISANCES) -> list[Unkno
            for n, (lo, hi) in fitted.items()]
     for i, log in enumerate(logs):
         head = slice(0, min(len(log), 20))
-        guesses = {"x0": float(np.mean(log.x[head])), "p0": float(np.mean(log.p[head])),
-                   "F0": 0.0}
-        span = {"x0": 1e-3, "p0": 5e6 + 4.0 * float(np.max(np.abs(log.p))),
-                "F0": 1e5 + float(np.max(np.abs(log.load)))}
+        guesses = {"x0": float(np.mean(log.x[head])), "F0": 0.0,
+                   "f0": start["A_c"] * float(np.mean(log.p[head])) - float(log.load[0])}
+        f_max = 2.0 * start["F_s"]
+        guesses["f0"] = min(max(guesses["f0"], -start["F_s"]), start["F_s"])
+        span = {"x0": 1e-3, "f0": f_max, "F0": 1e5 + float(np.max(np.abs(log.load)))}
         for kind in nuisances:
             g = guesses[kind]
-            out.append(Unknown(f"{log.name}.{kind}", g, g - span[kind], g + span[kind],
-                               NUISANCE_SCALE[kind], kind, i))
+            low, high = (-span[kind], span[kind]) if kind == "f0" else \
+                (g - span[kind], g + span[kind])
+            out.append(Unknown(f"{log.name}.{kind}", g, low, high, NUISANCE_SCALE[kind], kind, i))
     return out
 
 
@@ -129,14 +133,42 @@ def excitation(problem: Problem, limit: float = EXCITE_LIMIT) -> dict[str, str]:
     return out
 
 
+def staged_start(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_p: float,
+                 jobs: int = 1, nuisances=NUISANCES) -> dict:
+    """Better start values: each designed experiment's parameters fitted to its own logs
+    alone, one experiment after the other (in :data:`.experiments.DESIGNED`'s order: dead
+    zone, leakage, friction, oil column), each with the values found before it.
+
+    From +-30 % off, a joint fit of every parameter to every log wanders through valleys where
+    the errors of one experiment's parameters are compensated by another's; the stages bring
+    each parameter within reach first. Logs of no designed experiment take no part."""
+    from orchestrator.identify.experiments import DESIGNED, preset
+
+    params = dict(start)
+    for experiment in DESIGNED:
+        group = [log for log in logs if log.experiment == experiment]
+        names = [n for n in preset([experiment]) if n in fit_names]
+        if not group or not names:
+            continue
+        stage = identify(physics, group, {n: fit_names[n] for n in names}, params, sigma_x,
+                         sigma_p, jobs=jobs, max_evaluations=15, nuisances=nuisances,
+                         check_excitation=False, stages=False)
+        r = stage.result
+        params.update({n: float(r.value[r.index(n)]) for n in names})
+    return params
+
+
 def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_p: float,
              load_prior: float | None = None, jobs: int = 1, max_evaluations: int = 60,
-             nuisances=NUISANCES, check_excitation: bool = True) -> PlantFit:
+             nuisances=NUISANCES, check_excitation: bool = True,
+             stages: bool = True) -> PlantFit:
     """Fit the plant parameters ``fit_names`` ({name: (lower, upper)}) to ``logs``.
 
     ``physics`` is a :class:`.model.Physics`; ``start`` every plant parameter's value (the
-    fitted ones' start).
+    fitted ones' start); with ``stages``, the fit starts from :func:`staged_start`.
     """
+    import time
+
     from orchestrator.identify.experiments import excited_by
 
     if not logs:
@@ -144,8 +176,14 @@ def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_
     names = [log.name for log in logs]
     if len(set(names)) != len(names):
         raise CosimError(f"two logs are called the same: {', '.join(names)} (rename a file)")
+    begin = time.perf_counter()
+    initial = start
+    if stages and len(logs) > 1:
+        initial = staged_start(physics, logs, fit_names, start, sigma_x, sigma_p, jobs,
+                               nuisances)
+        logger.info("staged start: %s", {n: initial[n] for n in fit_names})
     with Runner(physics.module, logs, jobs) as runner:
-        problem = Problem(runner, logs, start, unknowns(fit_names, start, logs, nuisances),
+        problem = Problem(runner, logs, initial, unknowns(fit_names, initial, logs, nuisances),
                           sigma_x, sigma_p, load_prior)
         dropped = {}
         if check_excitation:
@@ -161,6 +199,9 @@ def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_
             raise CosimError("none of the parameters asked for is excited by these logs: "
                              + "; ".join(f"{n}: {w}" for n, w in dropped.items()))
         result = fitting.run(problem, max_evaluations)
+        result.start = np.array([start.get(n, u.start) if u.log is None else u.start
+                                 for n, u in zip(problem.names, problem.unknowns)])
+        result.seconds = time.perf_counter() - begin
         theta = result.value / problem.scale
         refused = problem.refused(theta)
         sims = problem.simulations(theta)
@@ -176,12 +217,12 @@ def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_
 
 
 def predict(physics, fitted: PlantFit, logs, jobs: int = 1) -> list[dict]:
-    """Each held-out log simulated with the fitted plant, its initial position and pressure
+    """Each held-out log simulated with the fitted plant, its initial position and friction
     fitted (nothing else): ``[{"log", "x_rms", "p_rms", "x", "p"}]``."""
     out = []
     with Runner(physics.module, logs, jobs) as runner:
         problem = Problem(runner, logs, fitted.params, unknowns({}, fitted.params, logs,
-                                                                ("x0", "p0")),
+                                                                ("x0", "f0")),
                           fitted.sigma_x, fitted.sigma_p)
         result = fitting.run(problem, 20)
         sims = problem.simulations(result.value / problem.scale)

@@ -7,8 +7,9 @@ deviation of one sample, a quantiser's ``q / sqrt(12)`` included), so that the s
 ``-2 log`` of the Gaussian likelihood and the Jacobian's ``J^T J`` is the Fisher information.
 
 The unknowns (:class:`Unknown`) are the plant parameters asked for and, per log, its nuisance
-parameters: the initial position ``x0`` and pressure ``p0`` and a constant force ``F0`` beside
-the logged load (a load cell's bias, the roll's weight). A nuisance held at a guess biases the
+parameters: the initial position ``x0`` and friction ``f0`` (the initial pressure follows from
+the equilibrium at rest, :func:`.model.initial_state`) and a constant force ``F0`` beside the
+logged load (a load cell's bias, the roll's weight). A nuisance held at a guess biases the
 plant parameters far beyond their intervals, so they are fitted with them. With ``load_prior``
 [N] a log that has a load column gets the prior ``F0 ~ N(0, load_prior^2)`` as one residual more.
 
@@ -21,23 +22,26 @@ Jacobian run in parallel (:class:`.model.Runner`).
 """
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from orchestrator.identify.model import initial_state
 
+logger = logging.getLogger(__name__)
 #: forward-difference step in the scaled unknowns
 STEP = 1e-5
 #: what a refused simulation's residuals are (in noise units): far worse than any real fit
 REFUSED = 1e3
 #: typical magnitudes of the nuisance kinds, their scales
-NUISANCE_SCALE = {"x0": 1e-6, "p0": 1e4, "F0": 1e3}
+NUISANCE_SCALE = {"x0": 1e-6, "f0": 1e3, "F0": 1e3}
 
 
 @dataclass(frozen=True)
 class Unknown:
-    """One unknown: a plant parameter (``log`` None) or a log's nuisance (``kind`` x0, p0 or
+    """One unknown: a plant parameter (``log`` None) or a log's nuisance (``kind`` x0, f0 or
     F0 of the log with that index)."""
 
     name: str
@@ -78,6 +82,7 @@ class Problem:
                        and load_prior and self.logs[u.log].has_load]
         self.size = int(self.offsets[-1]) + len(self.priors)
         self.evaluations = 0                     # simulations of a whole log
+        self._begin = time.perf_counter()
         self._sims = (None, None)
         self._jac = (None, None)
 
@@ -99,14 +104,13 @@ class Problem:
     def state(self, theta):
         """``(plant params, [(state0, F0) per log])`` at ``theta``."""
         params = dict(self.params)
-        nuisance = [{"x0": float(log.x[0]), "p0": float(log.p[0]), "F0": 0.0}
-                    for log in self.logs]
+        nuisance = [{"x0": float(log.x[0]), "f0": 0.0, "F0": 0.0} for log in self.logs]
         for u, value in zip(self.unknowns, self.values(theta)):
             if u.log is None:
                 params[u.name] = float(value)
             else:
                 nuisance[u.log][u.kind] = float(value)
-        return params, [(initial_state(n["p0"], float(log.load[0]) + n["F0"], params, n["x0"]),
+        return params, [(initial_state(n["f0"], float(log.load[0]) + n["F0"], params, n["x0"]),
                          n["F0"]) for n, log in zip(nuisance, self.logs)]
 
     # ---- residuals ---------------------------------------------------------------------------
@@ -134,7 +138,10 @@ class Problem:
         parts = [self._log_residuals(i, s) for i, s in enumerate(sims)]
         values = self.values(theta)
         parts.append(np.array([values[j] / self.load_prior for j in self.priors]))
-        return np.concatenate(parts)
+        r = np.concatenate(parts)
+        logger.info("residuals: chi^2 per residual %.6g after %d simulations (%.1f s)",
+                 float(r @ r) / len(r), self.evaluations, time.perf_counter() - self._begin)
+        return r
 
     def refused(self, theta) -> list[str]:
         """The logs whose simulation the plant refused at ``theta``."""
