@@ -99,20 +99,27 @@ def correlation(cov: np.ndarray) -> np.ndarray:
     return corr
 
 
-def run(problem, max_evaluations: int = 60, tolerance: float = 1e-9) -> FitResult:
-    """Minimise the problem's sum of squares from its start; the :class:`FitResult`."""
+def run(problem, max_evaluations: int = 60, tolerance: float = 1e-7) -> FitResult:
+    """Minimise the problem's sum of squares from its start; the :class:`FitResult`.
+
+    ``tolerance`` is ``least_squares``' ``ftol`` (and ``xtol``, ``gtol``): a relative change
+    of the cost of 1e-7 is a change of chi^2 of about 0.01 on 1e5 residuals, a tenth of a
+    standard deviation of the unknowns; stopping there saves the iterations that only polish
+    the last digits. The Jacobian's blocks that carry no information at the start are left out
+    of the iterations (:meth:`.problem.Problem.sparsify`), not of the statistics."""
     from scipy.optimize import least_squares
 
     start = time.perf_counter()
     lower, upper = problem.bounds()
     theta0 = np.clip(problem.theta0(), lower, upper)
+    problem.sparsify(problem.jacobian(theta0, full=True))
     solution = least_squares(problem.residuals, theta0, jac=problem.jacobian,
                              bounds=(lower, upper), method="trf", x_scale="jac",
                              ftol=tolerance, xtol=tolerance, gtol=tolerance,
                              max_nfev=max_evaluations)
     theta = solution.x
     r = problem.residuals(theta)
-    J = problem.jacobian(theta)
+    J = problem.jacobian(theta, full=True)
     return summarise(problem, theta, r, J, time.perf_counter() - start, solution.nfev,
                      solution.message, solution.active_mask)
 

@@ -84,7 +84,8 @@ class Problem:
         self.evaluations = 0                     # simulations of a whole log
         self._begin = time.perf_counter()
         self._sims = (None, None)
-        self._jac = (None, None)
+        self._jac = (None, None, False)
+        self.skip: set = set()                   # (unknown, log) blocks left out (sparsity)
 
     # ---- the vector of unknowns --------------------------------------------------------------
     @property
@@ -148,10 +149,12 @@ class Problem:
         return [log.name for log, s in zip(self.logs, self.simulations(theta)) if s is None]
 
     # ---- Jacobian ----------------------------------------------------------------------------
-    def jacobian(self, theta) -> np.ndarray:
-        """``d residuals / d theta`` by structured forward differences (module docstring)."""
+    def jacobian(self, theta, full: bool = False) -> np.ndarray:
+        """``d residuals / d theta`` by structured forward differences (module docstring);
+        the blocks of :attr:`skip` left zero unless ``full``."""
         theta = np.asarray(theta, dtype=float)
-        if self._jac[0] is not None and np.array_equal(self._jac[0], theta):
+        if self._jac[0] is not None and np.array_equal(self._jac[0], theta) and \
+                (not full or self._jac[2]):
             return self._jac[1]
         base = self.simulations(theta)
         lower, upper = self.bounds()
@@ -170,7 +173,8 @@ class Problem:
             moved[j] += h
             params, starts = self.state(moved)
             for i in (range(len(self.logs)) if u.log is None else (u.log,)):
-                tasks.append((i, j, params, *starts[i]))
+                if full or (j, i) not in self.skip:
+                    tasks.append((i, j, params, *starts[i]))
         done = self.runner.map(tasks)
         self.evaluations += len(done)
         for i, j, x, p in done:
@@ -181,8 +185,23 @@ class Problem:
                 / steps[j]
         for k, j in enumerate(self.priors):
             J[self.offsets[-1] + k, j] = self.scale[j] / self.load_prior
-        self._jac = (theta.copy(), J)
+        self._jac = (theta.copy(), J, full or not self.skip)
         return J
+
+    def sparsify(self, J: np.ndarray, fraction: float = 1e-6) -> None:
+        """Leave out of later Jacobians each (plant parameter, log) block that holds less than
+        ``fraction`` of that parameter's information in ``J`` (e.g. the left break point in a
+        log that never drives left): the steps stay Gauss-Newton steps on nearly the same
+        matrix, the residuals stay exact, and the final statistics use the full Jacobian."""
+        self.skip = set()
+        for j, u in enumerate(self.unknowns):
+            if u.log is not None:
+                continue
+            total = float(J[:, j] @ J[:, j])
+            for i in range(len(self.logs)):
+                block = J[self.offsets[i]:self.offsets[i + 1], j]
+                if total > 0 and float(block @ block) < fraction * total:
+                    self.skip.add((j, i))
 
     def subset(self, keep: list[int]) -> "Problem":
         """The same problem with only the unknowns ``keep`` (the others held at their start);
@@ -199,7 +218,7 @@ class Problem:
         if self._jac[0] is not None and np.array_equal(self._jac[0], theta0):
             rows = list(range(self.offsets[-1])) + [self.offsets[-1] + self.priors.index(j)
                                                     for j in keep if j in self.priors]
-            out._jac = (out.theta0(), self._jac[1][np.ix_(rows, keep)])
+            out._jac = (out.theta0(), self._jac[1][np.ix_(rows, keep)], self._jac[2])
         out.evaluations = self.evaluations
         return out
 
