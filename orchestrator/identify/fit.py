@@ -102,10 +102,11 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 def run(problem, max_evaluations: int = 60, tolerance: float = 1e-7) -> FitResult:
     """Minimise the problem's sum of squares from its start; the :class:`FitResult`.
 
-    ``tolerance`` is ``least_squares``' ``ftol`` (and ``xtol``, ``gtol``): a relative change
-    of the cost of 1e-7 is a change of chi^2 of about 0.01 on 1e5 residuals, a tenth of a
-    standard deviation of the unknowns; stopping there saves the iterations that only polish
-    the last digits. The Jacobian's blocks that carry no information at the start are left out
+    ``tolerance`` is ``least_squares``' ``ftol``: a relative change of the cost of 1e-7 is a
+    change of chi^2 of about 0.01 on 1e5 residuals, a tenth of a standard deviation of the
+    unknowns; stopping there saves the iterations that only polish the last digits. ``xtol``
+    and ``gtol`` are far below it: a step small against the unknowns can still be large
+    against the intervals of the best-determined ones (the slopes of the dead zone to 1e-6). The Jacobian's blocks that carry no information at the start are left out
     of the iterations (:meth:`.problem.Problem.sparsify`), not of the statistics."""
     from scipy.optimize import least_squares
 
@@ -115,7 +116,7 @@ def run(problem, max_evaluations: int = 60, tolerance: float = 1e-7) -> FitResul
     problem.sparsify(problem.jacobian(theta0, full=True))
     solution = least_squares(problem.residuals, theta0, jac=problem.jacobian,
                              bounds=(lower, upper), method="trf", x_scale="jac",
-                             ftol=tolerance, xtol=tolerance, gtol=tolerance,
+                             ftol=tolerance, xtol=1e-14, gtol=1e-14,
                              max_nfev=max_evaluations)
     theta = solution.x
     r = problem.residuals(theta)
