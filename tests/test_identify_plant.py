@@ -112,10 +112,13 @@ def test_identify_plant_on_the_command_line(machine, fmu_dir, tmp_path):
                           capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert done.returncode == 0, done.stderr
     record = json.loads((out / "my-cylinder.json").read_text())
-    for name in ("b_r", "m_r", "b_l", "m_l"):
+    for name in ("b_r", "m_r"):           # the first 6 s drive right only
         entry = record["parameters"][name]
         assert entry["status"] == "identified"
-        assert entry["interval"][0] <= truth[name] <= entry["interval"][1]
+        assert abs(entry["value"] / truth[name] - 1) < 0.02
+        assert entry["interval"][0] < entry["value"] < entry["interval"][1]
+    assert set(record["fit"]["not_fitted"]) == {"b_l", "m_l"}
+    assert "b_l is not fitted: these logs do not excite it" in done.stderr
     ssv = (out / "my-cylinder.ssv").read_text()
     assert 'name="b_r"' in ssv and "fitted:" in ssv
     report = (out / "report.md").read_text()

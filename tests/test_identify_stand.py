@@ -81,3 +81,44 @@ def test_springback_and_eps_min_are_not_separated_by_porosity_alone(clean_points
                                 {"eps": 0.005, "h_gap": 0.5e-6}, START,
                                 ("eps_min", "gamma_c", "springback"))
     assert with_gap.result.verdict["eps_min"][0] == "identified"
+
+
+def test_identify_stand_on_the_command_line(clean_points, tmp_path):
+    """Kiss test and compaction points as CSV in, the JSON and the report out; a missing
+    column is one line, exit 2."""
+    import json
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    truth, points = clean_points
+    rng = np.random.default_rng(9)
+    csv = tmp_path / "points.csv"
+    eps = points["eps"] + rng.uniform(-0.005, 0.005, points["eps"].size)
+    np.savetxt(csv, np.column_stack([points["q"], eps]), delimiter=",", header="q,eps",
+               comments="")
+    cli = [sys.executable, "-m", "orchestrator.cli", "identify", "stand"]
+    out = tmp_path / "out"
+    done = subprocess.run(cli + ["--points", str(csv), "--q-column", "q", "--eps-column", "eps",
+                                 "--eps-noise", str(0.005 / np.sqrt(3)), "--output-dir", str(out)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    record = json.loads((out / "identified-stand.json").read_text())
+    assert abs(record["parameters"]["gamma_c"]["value"] / truth["gamma_c"] - 1) < 0.05
+    assert "## Parameters" in (out / "report.md").read_text()
+    assert (out / "figures" / "compaction.png").is_file()
+    kiss = tmp_path / "kiss.csv"
+    x = np.linspace(1.0e-3, 1.3e-3, 40)
+    np.savetxt(kiss, np.column_stack([x, 5e9 * np.maximum(0, x - 1.05e-3)
+                                      + rng.normal(0, 1e3, 40)]), delimiter=",",
+               header="plant.x,stand.F", comments="")
+    done = subprocess.run(cli + ["--kiss", str(kiss), "--output-dir", str(out)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "M " in done.stdout and "identified" in done.stdout
+    done = subprocess.run(cli + ["--kiss", str(kiss), "--force-column", "F",
+                                 "--output-dir", str(out)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 2 and "no column 'F'" in done.stderr
+    assert "Traceback" not in done.stderr

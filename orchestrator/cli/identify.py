@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from orchestrator import build as builder
-from orchestrator.cli.options import parameters_argument, start_values
+from orchestrator.cli.options import start_values
 from orchestrator.cli.registry import command
 from orchestrator.master.fmi import CosimError
 
@@ -253,7 +253,8 @@ def _arguments(parser):
                         "loaded log's force offset (default: no prior)")
     p.add_argument("--set", action="append", default=[], metavar="plant.NAME=VALUE",
                    help="start (or fixed) value of a plant parameter")
-    parameters_argument(p)
+    p.add_argument("--parameters", type=Path, default=None, metavar="FILE",
+                   help="start (or fixed) values from an .ssv or .json file; --set wins")
     p.add_argument("--fmus", type=Path, default=None, help="folder with AgcPlant.fmu")
     p.add_argument("--jobs", type=int, default=2, help="simulations in parallel (default 2)")
     p.add_argument("--max-evaluations", type=int, default=60)
