@@ -136,7 +136,8 @@ def plant_report(fitted, out: Path, predictions=(), loop=None, loop_scenario: st
     figures.mkdir(parents=True, exist_ok=True)
     r = fitted.result
     lines = ["# Plant identification", "",
-             f"Fitted {len(r.plant)} plant parameters to {len(fitted.logs)} logs "
+             f"Fitted {len(r.plant)} plant parameter{'s' if len(r.plant) != 1 else ''} to "
+             f"{len(fitted.logs)} log{'s' if len(fitted.logs) != 1 else ''} "
              f"({sum(log.duration for log in fitted.logs):.1f} s of data, "
              f"{sum(len(log) for log in fitted.logs)} samples) by output-error least squares "
              f"(SciPy `least_squares`, trust-region reflective, bounded): the model is the "
