@@ -129,3 +129,18 @@ def test_the_ramps_excite_the_dead_zone_and_not_the_bristle_damping(ramps_log):
     assert "b_r" not in dropped and "m_r" not in dropped
     # over the first 4 s the ramp goes up only: nothing about the left break point
     assert "b_l" in dropped and "no information" in dropped["b_l"]
+
+
+def test_the_fit_simulates_what_the_fmu_computes_bit_for_bit(ramps_log, fmu_dir):
+    """The model of a fit is the FMU's own physics module, stepped as the FMU steps: on the
+    log's inputs it gives the FMU's true position and pressure to the last bit."""
+    physics_module = model.plant_physics(require_fmu(fmu_dir, "AgcPlant"))
+    assert physics_module.origin.endswith(")") and "AgcPlant.fmu" in physics_module.origin
+    log = logfiles.read(str(ramps_log))
+    header = [n.strip('"') for n in ramps_log.read_text().splitlines()[0].split(",")]
+    data = np.loadtxt(ramps_log, delimiter=",", skiprows=1)
+    params = dict(physics.DEFAULTS)
+    x, p = model.simulate(physics_module.module, log.v, log.load, model.steady_dt(log), params,
+                          model.initial_state(0.0, 0.0, params))
+    np.testing.assert_array_equal(x, data[:, header.index("plant.x")])
+    np.testing.assert_array_equal(p, data[:, header.index("plant.p_L")])

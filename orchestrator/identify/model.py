@@ -133,10 +133,12 @@ def simulate(physics, v, load, dt, params: dict, state0,
 
 
 def steady_dt(log) -> float | np.ndarray:
-    """The log's sample time as one float when it is steady to 1e-9 of itself, else each."""
+    """The log's sample time as one float when it is steady to 1e-9 of itself (rounded to 12
+    digits: the step a controller or a master was given, 0.001, not the mean of the log's
+    rounded time stamps), else each."""
     dt = log.dt
     mean = float(np.mean(dt))
-    return mean if np.max(np.abs(dt - mean)) <= 1e-9 * mean else dt
+    return float(f"{mean:.12g}") if np.max(np.abs(dt - mean)) <= 1e-9 * mean else dt
 
 
 # ---- running many simulations: in this process or in worker processes ----------------------
