@@ -1,7 +1,6 @@
 """The designed commissioning experiments: plant scenarios with ramps, chirps and PRBS, run on
 the plant FMU into logs whose rows hold the command applied over the next step; what each
 excites, checked by the Fisher information of its own log."""
-import json
 import subprocess
 import sys
 

@@ -42,8 +42,10 @@ def test_json_round_trip_and_plain_numbers(tmp_path):
 
 
 @pytest.mark.parametrize("content, suffix, message", [
-    ({"parameters": {"F_cc": 1.0}}, ".json", "F_cc is not a parameter of the plant .did you mean F_c"),
-    ({"parameters": {"F_c": {"value": 1.0, "unit": "kN"}}}, ".json", "given in 'kN'; the plant's unit is 'N'"),
+    ({"parameters": {"F_cc": 1.0}}, ".json",
+     "F_cc is not a parameter of the plant .did you mean F_c"),
+    ({"parameters": {"F_c": {"value": 1.0, "unit": "kN"}}}, ".json",
+     "given in 'kN'; the plant's unit is 'N'"),
     ({"parameters": {"m_c": -1.0}}, ".json", "m_c = -1.0 must be > 0"),
     ({"parameters": {"F_s": 1000.0}}, ".json", "F_s = 1000.0 must be >= F_c"),
     ({"parameters": {"F_c": "a lot"}}, ".json", "F_c"),

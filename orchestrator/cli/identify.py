@@ -145,7 +145,7 @@ def identify_plant(args):
     for p in predictions:
         print(f"held out {p['log'].name}: position {p['x_rms'] * 1e6:.3g} um RMS, pressure "
               f"{p['p_rms'] * 1e-3:.3g} kPa RMS")
-    print(f"wrote {out}/: {', '.join(files)}, report.md, figures/ "
+    print(f"wrote {out}/: {', '.join(files)}, {path.name}, figures/ "
           f"({time.perf_counter() - begin:.1f} s; the fit {r.seconds:.1f} s)", file=sys.stderr)
 
 

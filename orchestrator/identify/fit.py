@@ -52,7 +52,7 @@ class FitResult:
     at_bound: list
     singular: list
     residual_rms: dict = field(default_factory=dict)   # {log: (x rms [m], p rms [Pa])}
-    verdict: dict = field(default_factory=dict)        # {name: ("identified"|"not identified", why)}
+    verdict: dict = field(default_factory=dict)        # {name: (verdict, why)}
     warnings: list = field(default_factory=list)
 
     def index(self, name: str) -> int:
@@ -106,7 +106,8 @@ def run(problem, max_evaluations: int = 60, tolerance: float = 1e-7) -> FitResul
     change of chi^2 of about 0.01 on 1e5 residuals, a tenth of a standard deviation of the
     unknowns; stopping there saves the iterations that only polish the last digits. ``xtol``
     and ``gtol`` are far below it: a step small against the unknowns can still be large
-    against the intervals of the best-determined ones (the slopes of the dead zone to 1e-6). The Jacobian's blocks that carry no information at the start are left out
+    against the intervals of the best-determined ones (the slopes of the dead zone to 1e-6).
+    The Jacobian's blocks that carry no information at the start are left out
     of the iterations (:meth:`.problem.Problem.sparsify`), not of the statistics."""
     from scipy.optimize import least_squares
 

@@ -140,8 +140,8 @@ def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_
     fitted ones' start). One joint fit of every parameter to every log from the start: fitting
     each experiment's parameters to its own log first, the others held at their start, was
     tried and is worse (the position residual, 0.06 um of noise, makes any error of a held
-    parameter pull the fitted ones far off: the dead zone's stage ended 7 % off, the friction's
-    50 %), while the joint fit from +-30 % off converges to the noise.
+    parameter pull the fitted ones far off), while the joint fit from +-30 % off converges to
+    the noise.
     """
     import time
 

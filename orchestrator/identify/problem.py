@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -222,7 +222,3 @@ class Problem:
         out.evaluations = self.evaluations
         return out
 
-
-def with_start(unknown: Unknown, start: float) -> Unknown:
-    """``unknown`` starting at ``start`` (clipped into its bounds)."""
-    return replace(unknown, start=min(max(float(start), unknown.lower), unknown.upper))

@@ -177,9 +177,8 @@ def plant_report(fitted, out: Path, predictions=(), loop=None, loop_scenario: st
                      + " | ".join(cells) + f" | {x_rms * 1e6:.3g} | {p_rms * 1e-3:.3g} |")
     names = r.plant
     if len(names) > 1:
-        lines += ["", "## Correlations", "",
-                  f"![correlations]({_figure_correlation(r, names, figures / 'correlation.png').relative_to(out)})",
-                  ""]
+        figure = _figure_correlation(r, names, figures / "correlation.png")
+        lines += ["", "## Correlations", "", f"![correlations]({figure.relative_to(out)})", ""]
         lines += correlation_table(r, names)
     lines += ["", "## Measured and fitted", ""]
     for log, sim in zip(fitted.logs, fitted.simulations):
