@@ -89,7 +89,14 @@ def identify_plant(args):
         raise CosimError("nothing to fit: name the parameters (--fit F_c,F_s,...) or give logs "
                          "of designed experiments (ident-ramps.csv, or PATH:experiment=NAME)")
     sigma_x, sigma_p = noise(args)
-    fmu_dir = builder.ensure_fmus(args.fmus, [builder.PLANT])
+    if args.loop_scenario != "none":
+        from orchestrator.experiment import scenario as scenarios
+
+        if scenarios.load(args.loop_scenario).kind != "loop":
+            raise CosimError(f"--loop-scenario {args.loop_scenario}: not a loop scenario")
+    fmu_dir = builder.ensure_fmus(args.fmus, [builder.PLANT] + (
+        [builder.CONTROLLERS[c] for c in closed_loop.CONTROLLERS]
+        if args.loop_scenario != "none" else []))
     physics_module = model.plant_physics(Path(fmu_dir) / f"{builder.PLANT}.fmu")
     print(f"agc-cosim: fitting {', '.join(fit_names)} to {len(logs)} logs with the "
           f"{physics_module.origin}", file=sys.stderr)
