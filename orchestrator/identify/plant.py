@@ -13,6 +13,7 @@ excited but entangled with others, which the fit's verdicts then name.
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -23,6 +24,7 @@ from orchestrator.identify.model import Runner
 from orchestrator.identify.problem import NUISANCE_SCALE, Problem, Unknown
 from orchestrator.master.fmi import CosimError, close_matches
 
+logger = logging.getLogger(__name__)
 #: a parameter whose bound alone is wider than this (either side, 95 %) is not excited
 EXCITE_LIMIT = 0.10
 #: default bounds: this factor either side of the start (sign and domain kept)
@@ -131,17 +133,42 @@ def excitation(problem: Problem, limit: float = EXCITE_LIMIT) -> dict[str, str]:
     return out
 
 
+def staged_start(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_p: float,
+                 jobs: int = 1, nuisances=NUISANCES) -> dict:
+    """Better start values: each designed experiment's parameters fitted to its own logs
+    alone, one experiment after the other (in :data:`.experiments.DESIGNED`'s order: dead
+    zone, leakage, friction, oil column), each with the values found before it.
+
+    From +-30 % off, the joint fit of every parameter to every log can end in a local minimum
+    where the errors of one experiment's parameters are compensated by another's (the plant of
+    ``tests/test_identify_plant.py`` without the stages: residuals far above the noise). The
+    stages' values are biased (each stage holds the others at their start, and the position,
+    0.06 um of noise, turns any held error into a pull on the fitted ones), but close enough
+    for the joint fit that follows. Logs of no designed experiment take no part."""
+    from orchestrator.identify.experiments import DESIGNED, preset
+
+    params = dict(start)
+    for experiment in DESIGNED:
+        group = [log for log in logs if log.experiment == experiment]
+        names = [n for n in preset([experiment]) if n in fit_names]
+        if not group or not names:
+            continue
+        stage = identify(physics, group, {n: fit_names[n] for n in names}, params, sigma_x,
+                         sigma_p, jobs=jobs, max_evaluations=15, nuisances=nuisances,
+                         check_excitation=False, stages=False)
+        r = stage.result
+        params.update({n: float(r.value[r.index(n)]) for n in names})
+    return params
+
+
 def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_p: float,
              load_prior: float | None = None, jobs: int = 1, max_evaluations: int = 60,
-             nuisances=NUISANCES, check_excitation: bool = True) -> PlantFit:
+             nuisances=NUISANCES, check_excitation: bool = True,
+             stages: bool = True) -> PlantFit:
     """Fit the plant parameters ``fit_names`` ({name: (lower, upper)}) to ``logs``.
 
     ``physics`` is a :class:`.model.Physics`; ``start`` every plant parameter's value (the
-    fitted ones' start). One joint fit of every parameter to every log from the start: fitting
-    each experiment's parameters to its own log first, the others held at their start, was
-    tried and is worse (the position residual, 0.06 um of noise, makes any error of a held
-    parameter pull the fitted ones far off), while the joint fit from +-30 % off converges to
-    the noise.
+    fitted ones' start); with ``stages``, the joint fit starts from :func:`staged_start`.
     """
     import time
 
@@ -154,6 +181,10 @@ def identify(physics, logs, fit_names: dict, start: dict, sigma_x: float, sigma_
         raise CosimError(f"two logs are called the same: {', '.join(names)} (rename a file)")
     begin = time.perf_counter()
     initial = start
+    if stages and len(logs) > 1:
+        initial = staged_start(physics, logs, fit_names, start, sigma_x, sigma_p, jobs,
+                               nuisances)
+        logger.info("staged start: %s", {n: initial[n] for n in fit_names})
     with Runner(physics.module, logs, jobs) as runner:
         problem = Problem(runner, logs, initial, unknowns(fit_names, initial, logs, nuisances),
                           sigma_x, sigma_p, load_prior)
