@@ -11,5 +11,7 @@ the loop system, parameter files) and the master, and nothing but the command li
 * :mod:`.plant` -- the whole plant fit of ``agc-cosim identify plant``;
 * :mod:`.stand` -- the mill modulus and the compaction law from calibration points;
 * :mod:`.report` -- the Markdown report with its figures; :mod:`.closed_loop` -- the loop on
-  the fitted and the nominal plant.
+  the fitted and the nominal plant;
+* :mod:`.synthetic` -- a machine made of the co-simulation (a drawn plant, its logs), which the
+  tests and the benchmark fit.
 """
