@@ -9,9 +9,9 @@ import time
 from pathlib import Path
 
 from orchestrator import build as builder
-from orchestrator.cli.options import experiment_arguments, sensors_argument
+from orchestrator.cli.options import (experiment_arguments, parameters_argument, sensors_argument,
+                                      start_values)
 from orchestrator.cli.registry import command, warn_once
-from orchestrator.experiment.checks import parse_set
 from orchestrator.experiment.loop import gain_set, loop_system, sensor_set
 from orchestrator.master.fmi import CosimError
 from orchestrator.master.system import check_grid
@@ -28,8 +28,8 @@ def simulate(args, controller: str, fmu_dir: Path):
     from orchestrator.experiment import checks, metrics, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
-    system = loop_system(fmu_dir, controller, parse_set(args.set), args.gains, args.coupling,
-                         getattr(args, "sensors", None) or scenario.sensors)
+    system = loop_system(fmu_dir, controller, start_values(args, controller), args.gains,
+                         args.coupling, getattr(args, "sensors", None) or scenario.sensors)
     checks.check_against_fmus(system, scenario)
     warn_once(checks.step_warning(system, args.step or scenario.step_size))
     result = scenario.run(system, step_size=args.step, stop_time=args.stop_time,
@@ -44,8 +44,11 @@ def check_experiment(args, controllers) -> tuple[float, float]:
     from orchestrator.experiment import checks, scenario as scenarios
 
     scenario = scenarios.load(args.scenario)
+    if scenario.kind == "plant":
+        raise CosimError(f"scenario {scenario.name} drives the plant alone: agc-cosim run "
+                         f"--scenario {scenario.name} --output LOG.csv")
     times = checks.check_static(scenario, args.step, getattr(args, "stop_time", None))
-    parse_set(args.set)
+    start_values(args)
     sensor_set(getattr(args, "sensors", None))
     for controller in controllers:
         gain_set(controller, args.gains)
@@ -89,6 +92,10 @@ def _run(args):
         from orchestrator.cli.mill import run_coil
 
         return run_coil(args)
+    if _kind(args.scenario) == "plant":
+        from orchestrator.cli.identify import run_plant
+
+        return run_plant(args)
     if not args.controller:
         raise CosimError("run needs --controller (or a coil scenario, with --mode)")
     if args.mode:
@@ -147,7 +154,7 @@ def _compare(args):
 
 
 def _kind(name) -> str:
-    """The kind of the scenario ``name`` (a shipped name or a path): loop, coil, ..."""
+    """The kind of the scenario ``name`` (a shipped name or a path): loop, coil, plant."""
     from orchestrator.experiment import scenario as scenarios
 
     return scenarios.kind_of(scenarios.find(name))
@@ -212,7 +219,7 @@ def _export_ssp(args):
         stop_time = 3.0 if args.stop_time is None else args.stop_time
         step = 1e-3 if args.step is None else args.step
         check_grid(stop_time, step)
-    sets = parse_set(args.set)
+    sets = start_values(args, args.controller)
     gain_set(args.controller, args.gains)
     fmu_dir = ensure_fmus(args.fmus, [args.controller])
     system = loop_system(fmu_dir, args.controller, sets, args.gains, args.coupling,
@@ -246,6 +253,7 @@ def _(parser):
     parser.add_argument("--step", type=float, default=None)
     parser.add_argument("--stop-time", type=float, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE")
+    parameters_argument(parser)
     parser.add_argument("--gains", default=None)
     parser.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), default=None,
                         help="how the tool that loads the SSP exchanges values: jacobi (libcosim "

@@ -27,8 +27,14 @@ def prepare(args, modes) -> tuple:
     before anything runs, then against the FMUs."""
     coil = coils.load(args.scenario).with_options(step_size=args.step, stop_time=args.stop_time,
                                                   sensors=args.sensors)
-    options = mill.Options(controller=getattr(args, "controller", None) or "adaptive",
-                           sets=checks.parse_set(args.set, coils.INSTANCES), gains=args.gains)
+    controller = getattr(args, "controller", None) or "adaptive"
+    sets = checks.parse_set(args.set, coils.INSTANCES)
+    if getattr(args, "parameters", None):   # the fitted cylinder beneath --set
+        from orchestrator.experiment.parameters import with_parameters
+
+        sets = with_parameters(sets, args.parameters,
+                               controller if getattr(args, "controller_nominal", False) else None)
+    options = mill.Options(controller=controller, sets=sets, gains=args.gains)
     options.check()
     present = {name for mode in modes for name in _instances(mode)}
     for instance in options.sets:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from orchestrator import build as builder
 from orchestrator.cli.loop import ensure_fmus
-from orchestrator.cli.options import sensors_argument
+from orchestrator.cli.options import parameters_argument, sensors_argument
 from orchestrator.cli.registry import command, warn_once
 from orchestrator.experiment import scenario as scenarios
 from orchestrator.experiment.checks import parse_set
@@ -44,6 +44,11 @@ def _sweep_arguments(args) -> dict:
                              "continue one)")
         chosen = {"seed": 0, "vary": [], "method": "lhs", "coupling": "gauss-seidel", **given}
     fixed = parse_set(chosen.pop("set", None) or [])
+    if getattr(args, "parameters", None):   # a parameter file beneath --set (docs/commissioning.md)
+        from orchestrator.experiment.parameters import with_parameters
+
+        nominal = chosen["controller"] if getattr(args, "controller_nominal", False) else None
+        fixed = with_parameters(fixed, args.parameters, nominal)
     sensors = chosen.pop("sensors", None) or scenarios.load(chosen["scenario"]).sensors
     fixed["plant"] = {**sensor_set(sensors), **fixed.get("plant", {})}   # --set wins
     return {**chosen, "fixed": fixed}
@@ -93,6 +98,7 @@ def _(parser):
                         help="lhs (default) or uniform")
     parser.add_argument("--set", action="append", default=None, metavar="INSTANCE.NAME=VALUE",
                         help="start value fixed for every sample (repeatable)")
+    parameters_argument(parser)
     parser.add_argument("--gains", default=None, help="gain set of the law module")
     parser.add_argument("--step", type=float, default=None, help="communication step, s")
     parser.add_argument("--stop-time", type=float, default=None, help="stop time, s")
