@@ -64,7 +64,9 @@ class Job:
 _INSTANCES: dict[tuple, object] = {}  # (FMU path, instance name) -> orchestrator.master.fmi.Fmu
 
 
-def _instances(system) -> dict:
+def cached_instances(system) -> dict:
+    """This worker's instances of ``system``'s components, loaded once per (FMU, instance
+    name) and kept for the next sample (:func:`reset_instances` after each)."""
     from orchestrator.master.fmi import Fmu
 
     if not _INSTANCES and _in_worker():  # a refused sample's FMU errors are in its row already
@@ -98,7 +100,7 @@ def _in_worker() -> bool:
     return True
 
 
-def _reset(fmus: dict) -> None:
+def reset_instances(fmus: dict) -> None:
     """fmi2Reset every instance for the next sample; one that refuses is dropped (reloaded)."""
     for name, fmu in fmus.items():
         fmu.recent_log.clear()
@@ -145,20 +147,20 @@ def loop_task(index: int, values: dict, job: Job, folder: Path) -> dict:
             instance, _, variable = qualified.partition(".")
             sets.setdefault(instance, {})[variable] = value
         system = loop_system(Path(folder), job.controller, sets, job.gains)
-        fmus = _instances(system)
+        fmus = cached_instances(system)
         result = run_on(fmus, system, job.scenario, job.step, job.stop_time, job.coupling)
         bad = [n for n, col in zip(result.names, result.data.T) if not np.all(np.isfinite(col))]
         if bad:
             raise CosimError(f"non-finite values recorded in {', '.join(bad)}")
         row.update(sample_metrics(result, job.scenario))
     except Exception as error:  # noqa: BLE001 - any failure is a result, never fatal
-        row.update(status="failed", reason=_reason(error), meets_targets=False)
+        row.update(status="failed", reason=failure_reason(error), meets_targets=False)
     finally:
-        _reset(fmus)
+        reset_instances(fmus)
     return row
 
 
-def _reason(error: Exception) -> str:
+def failure_reason(error: Exception) -> str:
     """One line: the error and the FMU's last error message (the cause, e.g. a refused value)."""
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     head = lines[0] if lines else type(error).__name__
@@ -214,12 +216,16 @@ def loop_campaign(scenario: str, controller: str, samples: int, *, seed: int | N
     of the loop (``vary``: ``--vary`` texts; none: the model-error ranges)."""
     job, blobs = make_job(scenario, controller, fmu_dir, fixed, gains, step, stop_time, coupling)
     nominal = sampling.nominal_values(*(Path(fmu_dir) / name for name in job.fmu_names))
+    for text in vary:  # before the bounds: a factor of an unknown name has no nominal
+        name = str(text).partition("=")[0].strip()
+        instance = name.partition(".")[0]
+        if "." in name and instance not in ("plant", "controller"):
+            raise CosimError(f"--vary {name}: the loop has no {instance} (instances: plant, "
+                             "controller; a coil scenario runs the stand's)")
+        if "." in name and name not in nominal:
+            raise CosimError(f"--vary {name}: no such parameter{close_matches(name, nominal)}")
     ranges = ([sampling.parse_range(text, nominal) for text in vary] if vary
               else sampling.default_ranges(nominal))
-    for r in ranges:
-        if r.name not in nominal:
-            raise CosimError(f"--vary {r.name}: no such parameter"
-                             f"{close_matches(r.name, nominal)}")
     if seed is None:  # drawn now, recorded: a resume draws the same sets again
         seed = int(np.random.SeedSequence().entropy)
     draws = sampling.draw_array(ranges, samples, method, seed)
@@ -263,8 +269,9 @@ def campaign(scenario: str, controller: str, samples: int, *, seed: int | None =
                             report=report)
 
 
-def recorded(folder: Path) -> dict:
-    """The arguments of :func:`campaign` that the campaign in ``folder`` was started with."""
+def read_manifest(folder: Path) -> dict:
+    """The manifest of the campaign in ``folder`` (what :func:`recorded` reads; its ``kind``
+    says which builder continues it); a CosimError of one line if there is none."""
     from orchestrator.studies.sweep_store import MANIFEST
 
     path = Path(folder) / MANIFEST
@@ -275,6 +282,14 @@ def recorded(folder: Path) -> dict:
                          "missing)") from None
     except (OSError, json.JSONDecodeError) as error:
         raise CosimError(f"cannot resume {folder}: {MANIFEST} is unreadable ({error})") from None
+    if not isinstance(manifest, dict):
+        raise CosimError(f"cannot resume {folder}: {MANIFEST} is not a campaign's manifest")
+    return manifest
+
+
+def recorded(folder: Path) -> dict:
+    """The arguments of :func:`campaign` that the campaign in ``folder`` was started with."""
+    manifest = read_manifest(folder)
     if manifest.get("kind") != KIND:
         raise CosimError(f"cannot resume {folder}: it holds a {manifest.get('kind')!r} "
                          f"campaign, not one of the loop")

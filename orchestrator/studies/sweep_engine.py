@@ -19,8 +19,9 @@ one row, the FMUs it needs, the columns of its rows, and what its rows depend on
 * **the FMUs** go to the workers once, in a worker plugin that the scheduler also gives to
   every worker that joins later (a restarted one, or one of an adaptive cluster).
 
-The position loop's campaign is :mod:`orchestrator.studies.sweep`; another kind (a coil in a
-mode, say) is a second builder of a :class:`Campaign` with its own task, columns and summary.
+The position loop's campaign is :mod:`orchestrator.studies.sweep`, a coil's in one mode of the
+stand :mod:`orchestrator.studies.sweep_coil`: each a builder of a :class:`Campaign` with its own
+task, columns and summary.
 """
 from __future__ import annotations
 
@@ -57,7 +58,8 @@ RESIZE_EVERY = 5.0
 
 @dataclass
 class Campaign:
-    """What one campaign runs; built by a study (:func:`orchestrator.studies.sweep.loop_campaign`).
+    """What one campaign runs; built by a study (:func:`orchestrator.studies.sweep.loop_campaign`,
+    :func:`orchestrator.studies.sweep_coil.coil_campaign`).
 
     ``task(index, values, job, folder)`` runs on a worker and returns the row of sample
     ``index`` with the parameter set ``values`` ({"plant.F_c": 2712.5, ...}), ``folder`` being
@@ -67,7 +69,7 @@ class Campaign:
     give a row's ready command line for the summary.
     """
 
-    kind: str                      # "loop"; a coil campaign would be "coil"
+    kind: str                      # "loop" or "coil": which builder resumes it
     definition: dict
     fmus: dict                     # file name -> bytes
     parameters: list               # qualified names of the varied parameters, in draw order

@@ -1,5 +1,8 @@
 """The outputs of a sweep of the loop (:mod:`orchestrator.studies.sweep`): the summary
-(percentiles, target fraction, failures, worst samples as command lines) and the plots.
+(percentiles, target fraction, failures, worst samples as command lines) and the plots; and
+the parts every kind of campaign shares (:class:`Columns`, :func:`percentiles`,
+:func:`failures`, the Markdown tables, :func:`scatter`), which the coil's campaign
+(:mod:`orchestrator.studies.sweep_coil`) uses too.
 
 Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``), given as
 a list of dicts or as the campaign's ``pyarrow.Table``: they do not care which worker ran a
@@ -97,24 +100,34 @@ def command_line(row: dict, parameters, info: dict) -> str:
     return " ".join(words)
 
 
+def failures(cols: Columns, parameters, info: dict, command=command_line) -> list[dict]:
+    """The failed samples grouped by their reason (its numbers blanked), the most frequent
+    first: count, up to 20 sample numbers, an example's reason and ``command(row,
+    parameters, info)``, its command line."""
+    failed_at = np.flatnonzero(cols.values("status") != "ok")
+    samples = cols.values("sample")
+    reasons = defaultdict(list)
+    for i, reason in zip(failed_at, cols.values("reason")[failed_at]):
+        reasons[re.sub(r"[-+]?\d[\d.eE+-]*", "#", str(reason or ""))].append(i)
+    groups = sorted(reasons.items(), key=lambda kv: -len(kv[1]))
+    examples = cols.rows([ids[0] for _, ids in groups])
+    return [{"reason": key, "count": len(ids), "samples": [int(samples[i]) for i in ids[:20]],
+             "example": example["reason"], "command": command(example, parameters, info)}
+            for (key, ids), example in zip(groups, examples)]
+
+
 def summarise(table, parameters, metrics, info: dict) -> dict:
     """The summary of a sweep: counts, percentiles, target fraction, failures, worst samples."""
     cols = Columns(table)
     ok = cols.values("status") == "ok"
     ok_at, failed_at = np.flatnonzero(ok), np.flatnonzero(~ok)
     meets = int(np.sum(cols.flags("meets_targets") & ok))
-    samples = cols.values("sample")
-    reasons = defaultdict(list)  # grouped by the reason with its numbers blanked
-    for i, reason in zip(failed_at, cols.values("reason")[failed_at]):
-        reasons[re.sub(r"[-+]?\d[\d.eE+-]*", "#", str(reason or ""))].append(i)
     # the worst first: missed targets, then the latest settle time, then the largest peak |e|
     settle = np.nan_to_num(cols.floats("settle_time_s")[ok_at], nan=math.inf)
     peak = np.nan_to_num(cols.floats("peak_abs_e_m")[ok_at], nan=math.inf)
     order = np.lexsort((-peak, -settle, cols.flags("meets_targets")[ok_at]))
     worst = cols.rows(ok_at[order[:WORST]])
     numeric = [m for m in metrics if m not in ("limit_cycle", "meets_targets")]
-    groups = sorted(reasons.items(), key=lambda kv: -len(kv[1]))  # the most frequent first
-    examples = cols.rows([ids[0] for _, ids in groups])
     n = cols.n
     return {
         **info,
@@ -123,19 +136,16 @@ def summarise(table, parameters, metrics, info: dict) -> dict:
         "fraction_meeting_targets": meets / n if n else math.nan,
         "fraction_meeting_targets_of_ok": meets / len(ok_at) if len(ok_at) else math.nan,
         "limit_cycles": int(np.sum(cols.flags("limit_cycle") & ok)),
-        "percentiles": {m: percentiles(_finite_or_inf(cols.floats(m)[ok_at])) for m in numeric},
-        "failures": [{"reason": key, "count": len(ids),
-                      "samples": [int(samples[i]) for i in ids[:20]],
-                      "example": example["reason"],
-                      "command": command_line(example, parameters, info)}
-                     for (key, ids), example in zip(groups, examples)],
+        "percentiles": {m: percentiles(finite_or_inf(cols.floats(m)[ok_at])) for m in numeric},
+        "failures": failures(cols, parameters, info),
         "worst": [{"sample": r["sample"], **{p: r[p] for p in parameters},
                    **{m: r.get(m) for m in metrics}, "command": command_line(r, parameters, info)}
                   for r in worst],
     }
 
 
-def _finite_or_inf(values: np.ndarray) -> np.ndarray:
+def finite_or_inf(values: np.ndarray) -> np.ndarray:
+    """``values`` without their NaNs (a missing metric), infinities kept."""
     return values[~np.isnan(values)]
 
 
@@ -160,20 +170,30 @@ def _json_value(v):
     return v
 
 
+def percentile_lines(table: dict) -> list[str]:
+    """The Markdown table of ``{metric: percentiles(...)}``, one row a metric."""
+    lines = ["| metric | " + " | ".join(f"p{round(100 * q)}" for q in QUANTILES) + " |",
+             "|---|" + "---|" * len(QUANTILES)]
+    for name, p in table.items():
+        lines.append(f"| {name} | " + " | ".join(f"{v:.4g}" for v in p.values()) + " |")
+    return lines
+
+
+def failure_lines(groups: list[dict]) -> list[str]:
+    """The Markdown section of :func:`failures` (none without failures)."""
+    lines = ["", "## Failures", ""] if groups else []
+    for f in groups:
+        lines += [f"- {f['count']} x {f['example']} (samples {f['samples']}):",
+                  f"  `{f['command']}`"]
+    return lines
+
+
 def to_markdown(summary: dict) -> str:
     lines = [f"# Sweep {summary['scenario']} / {summary['controller']}", "",
              headline(summary) + ".", "",
              f"Sampling {summary['sampling']}, seed {summary['seed']}, ranges: "
              + ", ".join(f"`{r}`" for r in summary["ranges"]) + ".", "",
-             "| metric | " + " | ".join(f"p{round(100 * q)}" for q in QUANTILES) + " |",
-             "|---|" + "---|" * len(QUANTILES)]
-    for name, p in summary["percentiles"].items():
-        lines.append(f"| {name} | " + " | ".join(f"{v:.4g}" for v in p.values()) + " |")
-    if summary["failures"]:
-        lines += ["", "## Failures", ""]
-        for f in summary["failures"]:
-            lines += [f"- {f['count']} x {f['example']} (samples {f['samples']}):",
-                      f"  `{f['command']}`"]
+             *percentile_lines(summary["percentiles"]), *failure_lines(summary["failures"])]
     if summary["worst"]:
         lines += ["", "## Worst samples", ""]
         for w in summary["worst"]:
@@ -214,34 +234,53 @@ def plot(table, parameters, metrics, out: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     colour = np.where(cols.flags("meets_targets")[ok], "tab:green", "tab:red")
-    n_cols = min(5, len(parameters)) or 1
-    n_rows = math.ceil(len(parameters) / n_cols) or 1
-    for m in metrics:  # plain layout and few ticks: constrained layout costs 4x the drawing
+    for m in metrics:
         y = cols.floats(m, bools=True)[ok]
         y = np.where(np.isinf(y), never_at if m == "settle_time_s" else np.nan, y)
-        fig, axes = plt.subplots(n_rows, n_cols, figsize=(2.6 * n_cols, 2.2 * n_rows + 0.4),
-                                 squeeze=False, sharey=True)
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.9, wspace=0.1, hspace=0.45)
-        for ax, p in zip(axes.flat, parameters):
-            ax.scatter(cols.floats(p)[ok], y, s=6, c=colour)
-            ax.set_title(p, fontsize=8)
-            ax.locator_params(nbins=3)
-            ax.tick_params(labelsize=7)
-        for ax in list(axes.flat)[len(parameters):]:
-            ax.set_visible(False)
-        fig.suptitle(f"{m} (green: meets the targets; settle 'never' drawn on top)", fontsize=9)
-        paths.append(out / f"scatter-{m}.png")
-        fig.savefig(paths[-1], dpi=80)
-        plt.close(fig)
+        paths.append(scatter(cols, ok, parameters, y, colour, out / f"scatter-{m}.png",
+                             f"{m} (green: meets the targets; settle 'never' drawn on top)"))
     return paths
+
+
+def scatter(cols: Columns, ok: np.ndarray, parameters, y: np.ndarray, colour, path: Path,
+            title: str) -> Path:
+    """One figure of ``y`` (a metric of the rows ``ok``) against each parameter: ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_cols = min(5, len(parameters)) or 1
+    n_rows = math.ceil(len(parameters) / n_cols) or 1
+    # plain layout and few ticks: constrained layout costs 4x the drawing
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(2.6 * n_cols, 2.2 * n_rows + 0.4),
+                             squeeze=False, sharey=True)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.9, wspace=0.1, hspace=0.45)
+    for ax, p in zip(axes.flat, parameters):
+        ax.scatter(cols.floats(p)[ok], y, s=6, c=colour)
+        ax.set_title(p, fontsize=8)
+        ax.locator_params(nbins=3)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(parameters):]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
 
 
 def write(summary: dict, table, parameters, out: Path, plots: bool = True) -> list[Path]:
     """Write summary.json, summary.md and (with ``plots``) the figures; the figures written."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(_json_value(summary), indent=2) + "\n")
-    (out / "summary.md").write_text(to_markdown(summary))
+    write_summary(summary, out, to_markdown)
     if plots:
         return plot(table, parameters, list(summary["percentiles"]) + ["limit_cycle"], out)
     return []
+
+
+def write_summary(summary: dict, out: Path, markdown=to_markdown) -> None:
+    """``summary.json`` (an infinite value as ``"never"``/``"-inf"``, NaN as null) and
+    ``summary.md`` (``markdown(summary)``) in ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(_json_value(summary), indent=2) + "\n")
+    (out / "summary.md").write_text(markdown(summary))
