@@ -220,3 +220,34 @@ def test_a_coil_campaign_is_not_resumed_as_a_loop_and_quiet_disturbances_are_not
     varied = sweep_coil.coil_campaign(str(quiet), "force", 2, fmu_dir=fmus,
                                       fixed={"stand": {"M": 6e9}}, vary=["stand.M=x0.5:x1"])
     assert varied.sampling["ranges"] == ["stand.M=3000000000.0:6000000000.0"]
+
+
+def test_the_summary_of_constructed_rows():
+    """No Dask, no FMUs: the worst order, the rank correlations, the command lines."""
+    parameters = ["stand.M", "plant.F_c", "stand.width"]
+    rows = [{"sample": i, "stand.M": 4e9 + 1e8 * i, "plant.F_c": 3000.0 - 10.0 * i ** 2,
+             "stand.width": 0.3, "status": "ok", "reason": "",
+             **{m: float(i) for m in METRICS}, "h_2sigma_um": 0.1 * (i - 2) ** 2 + 0.01 * i}
+            for i in range(6)]
+    rows[3] = {**{k: v for k, v in rows[3].items() if k not in METRICS}, "status": "failed",
+               "reason": "coil c / --set on stand: cw_amplitude = 1.5 must be < 1"}
+    info = dict(scenario="my coils/c.json", coil="c", mode="force", controller="pid",
+                gains="paper", sensors=None, sensor_set="ideal", fixed={"stand": {"M": 1.0}},
+                step=None, stop_time=2.0, coupling="jacobi", window_s=[0.5, 2.0],
+                h_target_um=124.0, samples=6, seed=1, sampling="lhs", ranges=[])
+    summary = sweep_coil.summarise(rows, parameters, METRICS, info)
+    assert summary["ok"] == 5 and summary["failed"] == 1
+    by_h = sorted((r for r in rows if r["status"] == "ok"), key=lambda r: -r["h_2sigma_um"])
+    assert [w["sample"] for w in summary["worst"]] == [r["sample"] for r in by_h] == [5, 4, 0, 1, 2]
+    correlations = summary["rank_correlations"]
+    assert list(correlations) == ["h_2sigma_um", "eps_2sigma_pp", "F_range_pct"]
+    assert correlations["eps_2sigma_pp"] == pytest.approx({"stand.M": 1.0, "plant.F_c": -1.0})
+    assert "stand.width" not in correlations["h_2sigma_um"]  # it does not vary
+    command = shlex.split(summary["worst"][0]["command"])
+    assert command[:6] == ["agc-cosim", "run", "--scenario", "my coils/c.json", "--mode", "force"]
+    assert "--controller" not in command and "--gains" not in command  # no position controller
+    assert command[6:10] == ["--stop-time", "2.0", "--coupling", "jacobi"]
+    assert command.count("--set") == 3 and "stand.M=4500000000.0" in command  # varied wins
+    markdown = sweep_coil.to_markdown(summary)
+    assert markdown.startswith("# Sweep c / force\n") and "## What drives the spread" in markdown
+    assert "| stand.M | " in markdown and "1 x coil c / --set on stand" in markdown

@@ -21,7 +21,8 @@ the scenario's start values and events, the master's plan and loop,
 :func:`orchestrator.experiment.metrics.from_result`. Each worker keeps its FMU instances and
 resets them (fmi2Reset) between samples instead of loading the shared library again. A failure
 (refused parameter, doStep error, NaN, a worker that died every time it ran the sample) is a
-row with its reason; it never stops the campaign.
+row with its reason; it never stops the campaign. A coil through the roll stand has its own
+campaign, :mod:`orchestrator.studies.sweep_coil`, on the same engine and worker caches.
 """
 from __future__ import annotations
 

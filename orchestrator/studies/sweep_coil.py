@@ -296,8 +296,9 @@ def command_line(row: dict, parameters, info: dict) -> str:
 
 
 def summarise(table, parameters, metrics, info: dict) -> dict:
-    """Counts, the percentiles of every figure, the failures and the worst samples (the
-    largest thickness 2 sigma first), each with its command line."""
+    """Counts, the percentiles of every figure, the rank correlations of the headline figures
+    with the parameters, the failures and the worst samples (the largest thickness 2 sigma
+    first), each with its command line."""
     cols = sweep_report.Columns(table)
     ok = cols.values("status") == "ok"
     ok_at = np.flatnonzero(ok)
@@ -307,6 +308,8 @@ def summarise(table, parameters, metrics, info: dict) -> dict:
         **info, "finished": cols.n, "ok": len(ok_at), "failed": cols.n - len(ok_at),
         "percentiles": {m: sweep_report.percentiles(sweep_report.finite_or_inf(
             cols.floats(m)[ok_at])) for m in metrics},
+        "rank_correlations": {m: sweep_report.rank_correlations(cols, ok_at, parameters, m)
+                              for m in HEADLINE if m in metrics},
         "failures": sweep_report.failures(cols, parameters, info, command_line),
         "worst": [{"sample": r["sample"], **{p: r[p] for p in parameters},
                    **{m: r.get(m) for m in metrics}, "command": command_line(r, parameters, info)}
@@ -342,6 +345,8 @@ def to_markdown(summary: dict) -> str:
              "max; percentage points), roll-force range and largest deviation relative to the "
              "set-up force (%).", "",
              *sweep_report.percentile_lines(summary["percentiles"]),
+             *sweep_report.correlation_lines(summary.get("rank_correlations", {}),
+                                             summary["ok"]),
              *sweep_report.failure_lines(summary["failures"])]
     if summary["worst"]:
         lines += ["", "## Worst samples (largest thickness 2 sigma)", ""]

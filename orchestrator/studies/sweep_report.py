@@ -1,7 +1,7 @@
 """The outputs of a sweep of the loop (:mod:`orchestrator.studies.sweep`): the summary
 (percentiles, target fraction, failures, worst samples as command lines) and the plots; and
 the parts every kind of campaign shares (:class:`Columns`, :func:`percentiles`,
-:func:`failures`, the Markdown tables, :func:`scatter`), which the coil's campaign
+:func:`failures`, :func:`rank_correlations`, the Markdown tables, :func:`scatter`), which the coil's campaign
 (:mod:`orchestrator.studies.sweep_coil`) uses too.
 
 Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``), given as
@@ -149,6 +149,24 @@ def finite_or_inf(values: np.ndarray) -> np.ndarray:
     return values[~np.isnan(values)]
 
 
+def rank_correlations(cols: Columns, rows: np.ndarray, parameters, metric: str) -> dict:
+    """Spearman's rank correlation of ``metric`` with each parameter over ``rows``, the
+    strongest first (a parameter or a metric that does not vary left out): which spread drives
+    the figure, whatever the shape of the dependence, as long as it is monotonic."""
+    from scipy.stats import spearmanr
+
+    y = cols.floats(metric)[rows]
+    keep = np.isfinite(y)
+    if keep.sum() < 3 or np.ptp(y[keep]) == 0:
+        return {}
+    out = {}
+    for name in parameters:
+        x = cols.floats(name)[rows][keep]
+        if np.ptp(x) > 0:
+            out[name] = float(spearmanr(x, y[keep]).statistic)
+    return dict(sorted(out.items(), key=lambda kv: -abs(kv[1])))
+
+
 def headline(summary: dict) -> str:
     text = (f"{summary['finished']} of {summary['samples']} samples finished: "
             f"{summary['ok']} ran, {summary['failed']} failed; {summary['meets_targets']} meet "
@@ -185,6 +203,24 @@ def failure_lines(groups: list[dict]) -> list[str]:
     for f in groups:
         lines += [f"- {f['count']} x {f['example']} (samples {f['samples']}):",
                   f"  `{f['command']}`"]
+    return lines
+
+
+def correlation_lines(table: dict, n: int) -> list[str]:
+    """The Markdown section of ``{metric: rank_correlations(...)}`` over ``n`` samples, the
+    parameters in the order of their effect on the first metric."""
+    order = list(next(iter(table.values()), {}))
+    if not order:
+        return []
+    noise = 2.0 / math.sqrt(n)
+    lines = ["", "## What drives the spread", "",
+             f"Spearman's rank correlation of each figure with each parameter over the {n} "
+             f"samples that ran (+1: the figure rises with the parameter; within "
+             f"+-{noise:.2f}, 2/sqrt(N), it is indistinguishable from none).", "",
+             "| parameter | " + " | ".join(table) + " |", "|---|" + "---|" * len(table)]
+    for name in order:
+        lines.append(f"| {name} | " + " | ".join(
+            f"{table[m][name]:+.2f}" if name in table[m] else "" for m in table) + " |")
     return lines
 
 
