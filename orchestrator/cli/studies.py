@@ -71,9 +71,9 @@ def _sweep_arguments(args) -> dict:
 
 def _coil_arguments(args) -> tuple[dict, Path]:
     """The arguments of :func:`orchestrator.studies.sweep_coil.campaign` and the FMU folder,
-    every option checked as ``agc-cosim run`` checks it on a coil (:func:`orchestrator.cli.mill.prepare`),
-    before any cluster starts; with ``--resume``, what the campaign recorded, overridden by
-    any option given again."""
+    every option checked as ``agc-cosim run`` checks it on a coil
+    (:func:`orchestrator.cli.mill.prepare`), before any cluster starts; with ``--resume``, what
+    the campaign recorded, overridden by any option given again."""
     given = _given(args)
     if "scenario" in given:
         given["coil"] = given.pop("scenario")

@@ -44,8 +44,8 @@ from orchestrator.studies.sweep_cluster import Tls
 KIND = "coil"
 #: the mill's spread around the coil's values: stand parameter -> (low, high) factor
 STAND_FACTORS = {
-    # a mill modulus from a kiss-roll test, which roll changes (regrinding: another roll
-    # diameter and crown) and the width rolled move by tens of per cent; the gauge controller's
+    # a mill modulus measured by a kiss-roll test moves with roll changes (regrinding: another
+    # roll diameter and crown) and the width rolled (assumed +-20 %); the gauge controller's
     # model keeps the coil's value, so this is its model error
     "stand.M": (0.8, 1.2),
     # the compaction law of one batch: slurry, drying and roll temperature change it from coil

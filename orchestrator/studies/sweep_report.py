@@ -1,8 +1,8 @@
 """The outputs of a sweep of the loop (:mod:`orchestrator.studies.sweep`): the summary
 (percentiles, target fraction, failures, worst samples as command lines) and the plots; and
 the parts every kind of campaign shares (:class:`Columns`, :func:`percentiles`,
-:func:`failures`, :func:`rank_correlations`, the Markdown tables, :func:`scatter`), which the coil's campaign
-(:mod:`orchestrator.studies.sweep_coil`) uses too.
+:func:`failures`, :func:`rank_correlations`, the Markdown tables, :func:`scatter`), which the
+coil's campaign (:mod:`orchestrator.studies.sweep_coil`) uses too.
 
 Functions of the rows (``{"sample": 3, "plant.F_c": 2712.5, "status": "ok", ...}``), given as
 a list of dicts or as the campaign's ``pyarrow.Table``: they do not care which worker ran a
