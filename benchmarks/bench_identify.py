@@ -30,7 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT)]
 
-from fmu_plant import electrodes, physics, stand as stand_model  # noqa: E402
+from fmu_plant import physics, stand as stand_model  # noqa: E402
+from orchestrator.mill import coil  # noqa: E402
 from orchestrator import build  # noqa: E402
 from orchestrator.build.compile_core import Core  # noqa: E402
 from orchestrator.identify import model, plant, stand, synthetic  # noqa: E402
@@ -106,11 +107,12 @@ def seed_study(fmu_dir: Path, seeds: int, jobs: int):
 
 
 def compaction_study(fmu_dir: Path, seeds: int = 20) -> None:
-    start = {**stand_model.DEFAULTS, **electrodes.GRAPHITE_ANODE}
+    start = {**stand_model.DEFAULTS, **coil.electrode("graphite")}
     truth = {**start, "eps_min": 0.216, "gamma_c": 0.8e6}
     forces = np.geomspace(0.5, 6.0, 10) * start["gamma_c"] * truth["width"]
     points = stand.points_from_fmu(fmu_dir / "RollStand.fmu", stand.positions_for(forces, truth),
-                                   {k: truth[k] for k in ("eps_min", "gamma_c")})
+                                   {k: v for k, v in truth.items()
+                                    if v != stand_model.DEFAULTS[k]})
     for label, draw, sigma in (("+-0.5 pp uniform", "uniform", 0.005 / np.sqrt(3)),
                                ("0.5 pp standard deviation", "normal", 0.005)):
         errors = {"eps_min": [], "gamma_c": []}

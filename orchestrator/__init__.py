@@ -4,7 +4,9 @@ Imports run one way, from the top of this list to the bottom (``tests/test_archi
 holds it, with the contract in ``pyproject.toml``):
 
 * :mod:`orchestrator.cli` -- the ``agc-cosim`` command line; nothing imports it;
-* :mod:`orchestrator.studies` -- the control report, the sweeps and the mill report;
+* :mod:`orchestrator.studies` and :mod:`orchestrator.identify` (side by side) -- the control
+  report, the sweeps and the mill report; commissioning: fitting the plant and the stand to a
+  machine's logs;
 * :mod:`orchestrator.mill` and :mod:`orchestrator.archives` (side by side) -- the roll stand of
   a coil; SSP archives and third-party hosts;
 * :mod:`orchestrator.experiment` -- scenarios, checks, the loop system, metrics, plots;

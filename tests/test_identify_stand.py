@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from conftest import require_fmu
-from fmu_plant import electrodes, stand as stand_model
+from fmu_plant import stand as stand_model
+from orchestrator.mill import coil
 from orchestrator.identify import stand
 from orchestrator.master.fmi import CosimError
 
-START = {**stand_model.DEFAULTS, **electrodes.GRAPHITE_ANODE}
+START = {**stand_model.DEFAULTS, **coil.electrode("graphite")}
 
 
 def test_kiss_test_gives_the_mill_modulus_and_the_zero_point():
@@ -35,7 +36,8 @@ def clean_points(fmu_dir):
     forces = np.geomspace(0.5, 6.0, 10) * START["gamma_c"] * truth["width"]
     positions = stand.positions_for(forces, truth)
     points = stand.points_from_fmu(require_fmu(fmu_dir, "RollStand"), positions,
-                                   {k: truth[k] for k in ("eps_min", "gamma_c")})
+                                   {k: v for k, v in truth.items()
+                                    if v != stand_model.DEFAULTS[k]})
     np.testing.assert_allclose(points["F"], forces, rtol=1e-9)   # the FMU agrees with positions_for
     return truth, points
 

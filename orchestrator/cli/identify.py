@@ -174,12 +174,13 @@ def _columns(path, names: dict, where: str) -> dict:
 
 
 def identify_stand(args):
-    from fmu_plant import electrodes, stand as stand_model
+    from fmu_plant import stand as stand_model
     from orchestrator.identify import report, stand
+    from orchestrator.mill import coil
 
     from orchestrator.experiment.checks import parse_set
 
-    start = {**stand_model.DEFAULTS, **electrodes.ELECTRODES[args.electrode]}
+    start = {**stand_model.DEFAULTS, **coil.electrode(args.electrode)}
     for name, value in parse_set(args.set, instances=("stand",)).get("stand", {}).items():
         if name not in start:
             raise CosimError(f"--set stand.{name}: not a parameter of the stand")
@@ -226,8 +227,6 @@ def identify_stand(args):
 
 @_identify.configure
 def _arguments(parser):
-    from fmu_plant import electrodes
-
     sub = parser.add_subparsers(dest="target", required=True, metavar="WHAT")
     p = sub.add_parser("plant", help="the cylinder from logs of commissioning tests",
                        description="Fit the cylinder's parameters to logged drive voltage, "
@@ -291,8 +290,9 @@ def _arguments(parser):
     s.add_argument("--fit", action="append", default=[], metavar="NAME,...",
                    help="compaction parameters to fit: eps_min, gamma_c (default), eps_0, "
                         "springback")
-    s.add_argument("--electrode", default="graphite", choices=tuple(electrodes.ELECTRODES),
-                   help="the strip's other values (foil, coating, sides)")
+    s.add_argument("--electrode", default="graphite", metavar="NAME|FILE.json",
+                   help="the strip's other values (foil, coating, sides): a shipped electrode "
+                        "(graphite, nmc) or a user's file")
     s.add_argument("--set", action="append", default=[], metavar="stand.NAME=VALUE")
     s.add_argument("--name", default="identified-stand")
     s.add_argument("--output-dir", type=Path, default=Path("results/identify-stand"))

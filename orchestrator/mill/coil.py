@@ -312,6 +312,18 @@ def load(name_or_path) -> Coil:
     return from_dict(path.stem, data, path.parent)
 
 
+def electrode(name_or_path) -> dict:
+    """The stand values of the electrode ``name_or_path`` (shipped, or a user's ``.json``):
+    its foil, coating, compaction law and sides, checked as a coil's electrode is."""
+    values, _ = _named(str(name_or_path), "electrodes", "electrode", electrode_schema)
+    return {k: float(values[k]) for k in ELECTRODE_KEYS if k in values}
+
+
+def electrode_names() -> list[str]:
+    """The shipped electrodes."""
+    return files.shipped("electrodes")
+
+
 def coil_names() -> list[str]:
     """The shipped coils."""
     from orchestrator.experiment import scenario
