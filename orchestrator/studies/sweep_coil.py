@@ -274,25 +274,10 @@ def recorded(folder: Path) -> dict:
 def command_line(row: dict, parameters, info: dict) -> str:
     """The ``agc-cosim run`` line that reproduces ``row`` (quoted for a POSIX shell)."""
     words = ["agc-cosim", "run", "--scenario", info["scenario"], "--mode", info["mode"]]
-    if not coils.MODES[info["mode"]].get("force"):  # the force mode has no position controller
+    positioned = not coils.MODES[info["mode"]].get("force")  # force mode: no position controller
+    if positioned:
         words += ["--controller", info["controller"]]
-        if info.get("gains"):
-            words += ["--gains", info["gains"]]
-    if info.get("sensors"):
-        words += ["--sensors", info["sensors"]]
-    if info.get("step") is not None:
-        words += ["--step", repr(info["step"])]
-    if info.get("stop_time") is not None:
-        words += ["--stop-time", repr(info["stop_time"])]
-    if info.get("coupling", "gauss-seidel") != "gauss-seidel":
-        words += ["--coupling", info["coupling"]]
-    for instance, values in (info.get("fixed") or {}).items():
-        for name, value in values.items():
-            if f"{instance}.{name}" not in parameters:
-                words += ["--set", f"{instance}.{name}={value!r}"]
-    for name in parameters:
-        words += ["--set", f"{name}={float(row[name])!r}"]
-    return shlex.join(words)
+    return shlex.join(words + sweep_report.run_options(row, parameters, info, gains=positioned))
 
 
 def summarise(table, parameters, metrics, info: dict) -> dict:

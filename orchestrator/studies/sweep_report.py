@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shlex
 from collections import defaultdict
 from pathlib import Path
 
@@ -81,10 +82,20 @@ def percentiles(values: np.ndarray) -> dict:
 
 
 def command_line(row: dict, parameters, info: dict) -> str:
-    """The ``agc-cosim run`` line that reproduces ``row``."""
+    """The ``agc-cosim run`` line that reproduces ``row`` (quoted for a POSIX shell)."""
     words = ["agc-cosim", "run", "--scenario", info["scenario"], "--controller", info["controller"]]
-    if info.get("gains"):
+    return shlex.join(words + run_options(row, parameters, info, gains=True))
+
+
+def run_options(row: dict, parameters, info: dict, gains: bool) -> list[str]:
+    """The options of ``agc-cosim run`` after its scenario that reproduce ``row``: the gains
+    (when ``gains``: a run with a position controller), step, stop time and coupling where they
+    are not the defaults, the fixed values, then the sample's own (which win over fixed ones)."""
+    words = []
+    if gains and info.get("gains"):
         words += ["--gains", info["gains"]]
+    if info.get("sensors"):
+        words += ["--sensors", info["sensors"]]
     if info.get("step") is not None:
         words += ["--step", repr(info["step"])]
     if info.get("stop_time") is not None:
@@ -97,7 +108,7 @@ def command_line(row: dict, parameters, info: dict) -> str:
                 words += ["--set", f"{instance}.{name}={value!r}"]
     for name in parameters:
         words += ["--set", f"{name}={float(row[name])!r}"]
-    return " ".join(words)
+    return words
 
 
 def failures(cols: Columns, parameters, info: dict, command=command_line) -> list[dict]:
