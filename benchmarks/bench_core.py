@@ -18,26 +18,39 @@ disturbs):
      floor of any pythonfmu loop; (e_py) the same on the master's Python loop;
 (c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
      its first execution libcosim leaves a thread that keeps one core busy for the life of the
-     process, which would slow down and inflate everything timed after it in that process.
+     process, which would slow down and inflate everything timed after it in that process;
+(limit) the same closed loop written for speed alone in C (``limit_loop.c``, built here with
+     the flags of the compiled core; ``limit.py``), on the parameters of the FMUs' own modules,
+     held to the product's trajectory (it prints the largest difference and whether the bits
+     are equal): what the model costs in machine code.
 
-The children of the two cores alternate for ``--rounds`` rounds. The sweep's samples per second
-on one Dask worker (``agc-cosim sweep``'s loop) are measured for both cores after that.
+With ``--baseline REV`` a third build, "today": the FMUs of revision ``REV`` (``git archive``
+into a temporary folder, built there by that revision's own builder with its compiled core),
+timed in the same children and sweeps, so that "how much faster than REV" comes from one run.
 
-Ratios: a_compiled / b (the FMU loop against the plain-Python loop) and (a_compiled - b'_compiled) / e (the FMI layer's overhead against the empty pythonfmu loop).
+The children of the cores alternate for ``--rounds`` rounds. The sweep's samples per second
+on one Dask worker (``agc-cosim sweep``'s loop) are measured for every core after that.
+
+Ratios: b'_compiled / limit (the model against machine code), a_compiled / e (the FMU loop
+against two empty pythonfmu FMUs), the sweep's rate and libcosim's speed against ``REV``'s;
+a_compiled / b (the FMU loop against the plain-Python loop) and (a_compiled - b'_compiled) / e
+(the FMI layer's overhead against the empty pythonfmu loop).
 
 Run: ``.venv/bin/python benchmarks/bench_core.py [--repeats 5] [--rounds 2] [--samples 16]
-[--no-sweep]`` (about 3 minutes).
+[--no-sweep] [--baseline REV]`` (about 3 minutes, 5 with a baseline).
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
 import importlib
+import io
 import json
 import os
 import statistics
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
@@ -74,11 +87,11 @@ def source_tree_modules():
         sys.path[:] = saved_path
 
 
-def child(fmu_dir: Path, repeats: int) -> dict:
-    """Time (a), (b), (b'), (e) interleaved on the FMUs in ``fmu_dir`` (CPU time of this
-    thread); medians."""
+def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dict:
+    """Time (a), (b), (b'), (e) and the machine-code loop (with ``limit_library``) interleaved
+    on the FMUs in ``fmu_dir`` (CPU time of this thread); medians."""
     import bench_layers
-    from loops import FmpyLoop, direct_run
+    from loops import X_REF, FmpyLoop, direct_run
     from orchestrator.master import stepping
     from orchestrator.master.system import System
 
@@ -127,6 +140,12 @@ def child(fmu_dir: Path, repeats: int) -> dict:
     cases = {"a": run_a, "b": lambda: direct_run(pure_direct, pure_law),
              "b_core": lambda: direct_run(core_direct, core_law), "e": run_e,
              "a_py": on_python_loop(run_a), "e_py": on_python_loop(run_e)}
+    if limit_library is not None:
+        import limit
+
+        core_physics = isolation.modules_of(folders["plant"])["fmu_plant.physics"]
+        machine = limit.LimitLoop(limit_library, core_physics, core_law, X_REF)
+        cases["limit"] = machine.run
     for run in cases.values():  # warm-up: imports, first calls
         run()
     times = {k: [] for k in cases}
@@ -136,10 +155,12 @@ def child(fmu_dir: Path, repeats: int) -> dict:
             run()
             times[name].append(time.thread_time() - start)
     loop.run()
-    same = bool((loop.result["plant.x"] == direct_run(core_direct, core_law)["x"]).all())
+    product = direct_run(core_direct, core_law)
+    same = bool((loop.result["plant.x"] == product["x"]).all())
+    limit_diff = machine.compare(product) if limit_library is not None else None
     return {"median": {k: statistics.median(v) for k, v in times.items()},
             "loaded": loaded, "a_equals_b_core": same, "master_loop": stepping.describe(),
-            "a_loop": loop.result.meta["master_loop"]}
+            "a_loop": loop.result.meta["master_loop"], "limit_diff": limit_diff}
 
 
 def cosim_child(fmu_dir: Path, repeats: int) -> dict:
@@ -177,9 +198,41 @@ def build(out: Path) -> dict:
     return folders
 
 
-def run_child(folder: Path, repeats: int, part: str = "--child") -> dict:
+#: run in the baseline's tree by its own interpreter: its builder, its compiled core
+BASELINE_BUILD = """
+import sys
+from orchestrator import build as builder
+from orchestrator.build.compile_core import Core
+names = [builder.PLANT, builder.CONTROLLERS["adaptive"]]
+with Core() as c:
+    if c.reason:
+        raise SystemExit(f"no compiled core ({c.reason})")
+    builder.build_all(sys.argv[1], names=names, core=c)
+    print("; ".join(f"{n} {c.summary(n)}" for n in names))
+"""
+
+
+def build_baseline(rev: str, out: Path) -> Path:
+    """The plant and the adaptive controller of revision ``rev`` (the whole tree by ``git
+    archive``, built by its own builder in a child) in ``out / "today"``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True,
+                             check=True).stdout
+    tree = out / f"tree-{rev}"
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(tree)
+    folder = out / "today"
+    run = subprocess.run([sys.executable, "-c", BASELINE_BUILD, str(folder)], cwd=str(tree),
+                         capture_output=True, text=True, timeout=1800)
+    if run.returncode:
+        raise SystemExit(f"bench_core: the build of {rev} failed:\n{run.stderr[-3000:]}")
+    print(f"today   : {rev}: {run.stdout.strip()}")
+    return folder
+
+
+def run_child(folder: Path, repeats: int, part: str = "--child", limit_library=None) -> dict:
+    extra = ["--limit-library", str(limit_library)] if limit_library else []
     proc = subprocess.run([sys.executable, __file__, part, str(folder), "--repeats",
-                           str(repeats)], capture_output=True, text=True, timeout=1200)
+                           str(repeats)] + extra, capture_output=True, text=True, timeout=1200)
     if proc.returncode:
         raise SystemExit(f"bench_core child failed:\n{proc.stderr[-3000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -187,7 +240,7 @@ def run_child(folder: Path, repeats: int, part: str = "--child") -> dict:
 
 def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int) -> dict:
     """``{core: {"rate": samples/s, "sample_s": s, "physics": [files]}}``: one Dask worker, the
-    clusters of the two cores alternating for ``rounds`` rounds; medians over the rounds."""
+    clusters of the cores alternating for ``rounds`` rounds; medians over the rounds."""
     from loops import sweep_rate
     from orchestrator.studies import sampling, sweep
 
@@ -213,25 +266,34 @@ def main():
     parser.add_argument("--rounds", type=int, default=2, help="children per core, alternating")
     parser.add_argument("--samples", type=int, default=16, help="sweep samples per repeat")
     parser.add_argument("--no-sweep", action="store_true")
+    parser.add_argument("--baseline", default=None, metavar="REV",
+                        help="also build and time the FMUs of this revision (\"today\")")
     parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--cosim-child", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--limit-library", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child, args.repeats)))
+        print(json.dumps(child(args.child, args.repeats, args.limit_library)))
         return
     if args.cosim_child:
         print(json.dumps(cosim_child(args.cosim_child, args.repeats)))
         return
+    import limit
+
     load = os.getloadavg()[0]
-    folders = build(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))
+    out = Path(tempfile.mkdtemp(prefix="agc-bench-core-"))
+    folders = build(out)
+    if args.baseline:
+        folders["today"] = build_baseline(args.baseline, out)
+    library = limit.build(out)
     runs = {core: [] for core in folders}
     for _ in range(args.rounds):
         for core, folder in folders.items():
-            result = run_child(folder, args.repeats)
+            result = run_child(folder, args.repeats, limit_library=library)
             result["median"].update(run_child(folder, args.repeats, "--cosim-child")["median"])
             runs[core].append(result)
     for core, results in runs.items():
-        # the slave modules stay source in both cores (orchestrator.build.compile_core.SLAVE_MODULES)
+        # the slave modules stay source in every core (orchestrator.build.compile_core.SLAVE_MODULES)
         kinds = {p.endswith(".py") for r in results for p in r["loaded"].values()
                  if os.path.basename(p).split(".")[0] + ".py" not in SLAVE_MODULES}
         expected = {core == "pure"}
@@ -240,24 +302,36 @@ def main():
                              f"{results[0]['loaded']}")
     m = {core: {k: statistics.median(r["median"][k] for r in results)
                 for k in results[0]["median"]} for core, results in runs.items()}
-    # ratios within each child (same process, interleaved), then the median over children
+
+    def within(core, f):
+        """``f(medians of one child)``: ratios within each child (same process, interleaved),
+        then the median over the children."""
+        return statistics.median(f(r["median"]) for r in runs[core])
+
     ratio = {core: {
-        "a/b": statistics.median(r["median"]["a"] / r["median"]["b"] for r in results),
-        "overhead/e": statistics.median((r["median"]["a"] - r["median"]["b_core"])
-                                        / r["median"]["e"] for r in results),
-        "a_py/b": statistics.median(r["median"]["a_py"] / r["median"]["b"] for r in results),
-        "overhead_py/e_py": statistics.median((r["median"]["a_py"] - r["median"]["b_core"])
-                                              / r["median"]["e_py"] for r in results),
-        "c/b": statistics.median(r["median"]["c"] / r["median"]["b"] for r in results)}
-        for core, results in runs.items()}
+        "a/b": within(core, lambda r: r["a"] / r["b"]),
+        "a/e": within(core, lambda r: r["a"] / r["e"]),
+        "b_core/limit": within(core, lambda r: r["b_core"] / r["limit"]),
+        "overhead/e": within(core, lambda r: (r["a"] - r["b_core"]) / r["e"]),
+        "a_py/b": within(core, lambda r: r["a_py"] / r["b"]),
+        "overhead_py/e_py": within(core, lambda r: (r["a_py"] - r["b_core"]) / r["e_py"]),
+        "c/b": within(core, lambda r: r["c"] / r["b"])} for core in runs}
 
     ms = lambda s: 1e3 * s / T  # noqa: E731 - ms per simulated second
+    cores = list(folders)
     print(f"\n3 s step-up loop at 1 ms, plant + adaptive controller; medians of {args.repeats} "
           f"interleaved runs in each of {args.rounds} child processes per core; "
-          f"{os.cpu_count()} cores, load average {load:.1f} at the start")
-    print(f"{'ms per simulated s (CPU)':44s} {'compiled':>9s} {'pure':>9s}")
+          f"{os.cpu_count()} cores, load average {load:.1f} at the start, "
+          f"{os.getloadavg()[0]:.1f} at the end of the loops")
     print(f"master loop: {runs['compiled'][0]['master_loop']}; (a) and (e) ran on "
           f"{runs['compiled'][0]['a_loop']}, (a_py) and (e_py) on its Python loop")
+    header = {"compiled": "compiled", "pure": "pure", "today": f"{args.baseline}"[:9]}
+    print(f"{'ms per simulated s (CPU)':44s}" + "".join(f" {header[c]:>9s}" for c in cores)
+          + f" {'limit':>9s}")
+    # the limit column: the model in machine code, on pythonfmu's floor where there is FMI
+    lim = m["compiled"]["limit"]
+    limits = {"a": m["compiled"]["e"] + lim, "a_py": m["compiled"]["e_py"] + lim, "b": lim,
+              "b_core": lim, "e": m["compiled"]["e"], "e_py": m["compiled"]["e_py"]}
     for key, label in (("a", "(a) fmpy master on the FMUs"),
                        ("a_py", "(a_py) the same, the master's Python loop"),
                        ("b", "(b) direct, pure Python, no FMI"),
@@ -265,19 +339,36 @@ def main():
                        ("e", "(e) master on two empty pythonfmu FMUs"),
                        ("e_py", "(e_py) the same, the master's Python loop"),
                        ("c", "(c) libcosim on the FMUs (wall)")):
-        print(f"{label:44s} {ms(m['compiled'][key]):9.1f} {ms(m['pure'][key]):9.1f}")
+        print(f"{label:44s}" + "".join(f" {ms(m[c][key]):9.1f}" for c in cores)
+              + (f" {ms(limits[key]):9.2f}" if key in limits else f" {'-':>9s}"))
+    diffs = [r["limit_diff"] for rs in runs.values() for r in rs]
+    print(f"limit: the same loop in machine code (benchmarks/limit_loop.c), "
+          f"{ms(lim):.2f} ms per simulated s; largest difference from the product's trajectory "
+          f"{max(d[0] for d in diffs):.1e} of each column's range, equal to the last bit: "
+          f"{all(d[1] for d in diffs)}; e + limit in the rows of (a): the model in machine "
+          "code on the floor of two pythonfmu FMUs")
     rc, rp = ratio["compiled"], ratio["pure"]
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
-    print(f"\na_compiled / b = {rc['a/b']:.2f}   (target <= 1.0: {verdict(rc['a/b'] <= 1.0)}; "
-          f"pure core: a/b = {rp['a/b']:.2f})")
-    print(f"(a - b') / e, compiled = {rc['overhead/e']:.2f}   (target <= 1.3: "
-          f"{verdict(rc['overhead/e'] <= 1.3)}; pure core: {rp['overhead/e']:.2f})")
+    print(f"\nb'_compiled / limit = {rc['b_core/limit']:.2f}   (target <= 2: "
+          f"{verdict(rc['b_core/limit'] <= 2.0)}; pure core: {rp['b_core/limit']:.2f}"
+          + (f", {args.baseline}: {ratio['today']['b_core/limit']:.2f}" if "today" in runs
+             else "") + ")")
+    print(f"a_compiled / e = {rc['a/e']:.2f}   (target <= 1.3: {verdict(rc['a/e'] <= 1.3)}; "
+          f"pure core: {rp['a/e']:.2f}"
+          + (f", {args.baseline}: {ratio['today']['a/e']:.2f}" if "today" in runs else "") + ")")
+    if "today" in runs:
+        speed = m["today"]["c"] / m["compiled"]["c"]
+        print(f"libcosim {args.baseline} / compiled = {speed:.2f}   (target >= 1.5: "
+              f"{verdict(speed >= 1.5)}); the FMU loop a_{args.baseline} / a_compiled = "
+              f"{m['today']['a'] / m['compiled']['a']:.2f}, b'_{args.baseline} / b'_compiled = "
+              f"{m['today']['b_core'] / m['compiled']['b_core']:.2f}")
+    print(f"a_compiled / b = {rc['a/b']:.2f}   (pure core: a/b = {rp['a/b']:.2f})")
+    print(f"(a - b') / e, compiled = {rc['overhead/e']:.2f}   (pure core: {rp['overhead/e']:.2f})")
     print(f"with the master's Python loop: a_py / b = {rc['a_py/b']:.2f}, (a_py - b') / e_py = "
           f"{rc['overhead_py/e_py']:.2f} (pure core: {rp['a_py/b']:.2f}, "
           f"{rp['overhead_py/e_py']:.2f})")
     print(f"floor: the empty pythonfmu loop costs e/b = "
-          f"{statistics.median(r['median']['e'] / r['median']['b'] for r in runs['compiled']):.2f}"
-          " of the plain-Python loop")
+          f"{within('compiled', lambda r: r['e'] / r['b']):.2f} of the plain-Python loop")
     print(f"model's own cost b'/b: compiled {m['compiled']['b_core'] / m['compiled']['b']:.2f}; "
           f"FMU loop a_pure / a_compiled = {m['pure']['a'] / m['compiled']['a']:.2f}; "
           f"libcosim c_pure / c_compiled = {m['pure']['c'] / m['compiled']['c']:.2f} "
@@ -286,13 +377,18 @@ def main():
           f"{all(r['a_equals_b_core'] for r in runs['compiled'])}")
     if not args.no_sweep:
         rates = sweep_rates(folders, args.samples, 3, args.rounds)
-        c, p = rates["compiled"], rates["pure"]
         print(f"\nsweep, 1 Dask worker, {args.samples} samples of 3 s (model-error draws), "
-              f"median of 3 in each of {args.rounds} clusters per core, alternating: compiled "
-              f"{c['rate']:.2f} samples/s ({c['sample_s']:.3f} s a sample in its worker), pure "
-              f"{p['rate']:.2f} samples/s ({p['sample_s']:.3f} s), ratio "
-              f"{c['rate'] / p['rate']:.2f} (the workers ran fmu_plant.physics from "
-              f"{[Path(f).name for f in c['physics']]} and {[Path(f).name for f in p['physics']]})")
+              f"median of 3 in each of {args.rounds} clusters per core, alternating:")
+        for core, r in rates.items():
+            print(f"  {header[core]:9s} {r['rate']:6.2f} samples/s ({r['sample_s']:.3f} s a "
+                  f"sample in its worker; fmu_plant.physics from "
+                  f"{[Path(f).name for f in r['physics']]})")
+        c, p = rates["compiled"], rates["pure"]
+        print(f"compiled / pure = {c['rate'] / p['rate']:.2f}"
+              + (f"; compiled / {args.baseline} = {c['rate'] / rates['today']['rate']:.2f}   "
+                 f"(target >= 1.8: {verdict(c['rate'] / rates['today']['rate'] >= 1.8)})"
+                 if "today" in rates else ""))
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
