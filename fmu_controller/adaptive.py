@@ -124,17 +124,13 @@ difference); ``p_L`` only by the learning and the load estimate, ``x`` by everyt
 """
 from __future__ import annotations
 
-import math
-
-from fmu_common.floats import bind_c_math
 from fmu_common.variables import Var, check_parameters
-from fmu_controller import adaptive_full_state as full_state, common, prefilter
+from fmu_controller import adaptive_full_state as full_state, common, prefilter, reference_model
 from fmu_controller.adaptive_full_state import (  # noqa: F401 - the law's public helpers
     clip, dead_zone_inverse, friction_estimate, learn_dead_zone, stribeck_g)
 from fmu_controller.common import coefficients
-
-# c_exp, c_expm1, c_tanh: C's in the compiled core (adaptive.pxd), math's here (same bits)
-bind_c_math(globals())
+from fmu_controller.reference_model import (  # noqa: F401 - the default path's helpers
+    Parameters, feedforward, friction_along_reference)
 
 GAINS = (
     Var("state_feedback", "1", 0.0, "1: the paper's law on the measured full state (needs ideal "
@@ -326,111 +322,10 @@ def update(s, p, x_ref, x, xdot, p_L, dt) -> None:
     if p["state_feedback"]:
         full_state.update(s, p, x_ref, x, xdot, p_L, dt)
         return
-    _update_reference_model(s, p, x_ref, x, p_L, dt)
-
-
-def friction_along_reference(z, w, p):
-    """LuGre ``F_f`` [N] with bristle state ``z`` at velocity ``w`` (nominal, estimated sigmas)."""
-    return (p["sigma0"] * z + p["sigma1"] * (w - abs(w) / stribeck_g(w, p) * z)
-            + p["sigma2"] * w)
-
-
-def feedforward(p, r, x_ref, z, dt, F_load=0.0, k_load=0.0):
-    """``(u_ff [V], z at t_b, F_f,d at t_a [N])`` on ``[t_a, t_b]``, ``t_a = t + d dt``.
-
-    ``r`` is the prefilter state at ``t`` (with ``x_ref`` held), ``z`` the reference bristle
-    state at ``t_a``: the exact ZOH volume balance of step 1 of the module docstring, with the
-    load along the reference ``F_load + k_load (x_d - x_d(t))`` in the pressure (step 7).
-    """
-    omega, A_c, m_c = p["ref_omega"], p["A_c"], p["m_c"]
-    lead = p["sample_delay"] * dt
-    r_a = prefilter.step(r, x_ref, omega, lead) if lead > 0.0 else r
-    r_b = prefilter.step(r_a, x_ref, omega, dt)
-    w = (r_b[0] - r_a[0]) / dt                  # mean reference velocity over the interval
-    decay = abs(w) / stribeck_g(w, p) * dt
-    z_b = z * c_exp(-decay) + (w * dt * -c_expm1(-decay) / decay if decay > 1e-12
-                                  else w * dt)
-    F_a = friction_along_reference(z, r_a[1], p)
-    p_a = (m_c * r_a[2] + F_a + F_load + k_load * (r_a[0] - r[0])) / A_c
-    p_b = (m_c * r_b[2] + friction_along_reference(z_b, r_b[1], p) + F_load
-           + k_load * (r_b[0] - r[0])) / A_c
-    k_p = 4.0 * p["beta_e"] / p["V_t"]
-    q = (A_c * (r_b[0] - r_a[0]) + (p_b - p_a) / k_p) / dt + p["C_t"] * 0.5 * (p_a + p_b)
-    return q / (p["D_p"] * p["K_m"]), z_b, F_a
-
-
-def _volume(p, x, p_L):
-    return p["A_c"] * x + p_L * p["V_t"] / (4.0 * p["beta_e"])
-
-
-def _branch(s, v):
-    """1 if ``v`` is on the estimated right branch of the dead zone, -1 left, 0 inside."""
-    if v >= s.theta2_hat / s.theta1_hat:
-        return 1.0
-    return -1.0 if v <= s.theta4_hat / s.theta3_hat else 0.0
+    reference_model.sample_update(s, p, x_ref, x, p_L, dt)   # steps 1-7, on plain numbers
 
 
 def _restart_window(s, p, x, p_L):
     s.win_count, s.win_leak, s.win_v_sum, s.win_branch = 0.0, 0.0, 0.0, 0.0
     s.win_span = 0.0
-    s.win_volume = _volume(p, x, p_L)
-
-
-def _learn(s, p, x, p_L, dt):
-    """Step 5: the window of delivered volume, and the dead-band update when it is full."""
-    d = p["sample_delay"]
-    applied = (1.0 - d) * s.v + d * s.v_last    # s.v: the output of the previous sample
-    branch = _branch(s, applied)
-    if s.win_count == 0.0:
-        s.win_branch = branch
-    elif branch != s.win_branch:
-        s.win_branch = 0.0
-    s.win_count += 1.0
-    s.win_leak += p["C_t"] * 0.5 * (s.p_L_last + p_L) * dt
-    # summed over the steps as they came (a host's steps may vary): time-weighted
-    s.win_v_sum += applied * dt
-    s.win_span += dt
-    if s.win_count < p["learn_window"]:
-        return
-    span = s.win_span
-    s.u_delivered = ((_volume(p, x, p_L) - s.win_volume + s.win_leak)
-                     / (span * p["D_p"] * p["K_m"]))
-    if s.win_branch and p["Gamma_u"] > 0.0:
-        v_mean = s.win_v_sum / span
-        if s.win_branch > 0.0:
-            error = s.u_delivered - (s.theta1_hat * v_mean - s.theta2_hat)
-        else:
-            error = s.u_delivered - (s.theta3_hat * v_mean - s.theta4_hat)
-        if abs(error) > p["learn_dead_zone"]:
-            learn_dead_zone(s, p, v_mean, s.u_delivered, -math.expm1(-p["Gamma_u"] * span))
-    _restart_window(s, p, x, p_L)
-
-
-def _update_reference_model(s, p, x_ref, x, p_L, dt):
-    """The default path (module docstring, steps 1-6)."""
-    r = prefilter.load(s)
-    if s.dt_last > 0.0:
-        _learn(s, p, x, p_L, s.dt_last)
-    F_load = getattr(s, "F_load", 0.0)   # the extra inputs: absent in a bare container
-    if p["omega_L"] > 0.0:  # the load cell, smoothed (step 7)
-        s.F_load_f += -c_expm1(-p["omega_L"] * dt) * (F_load - s.F_load_f)
-    else:
-        s.F_load_f = F_load
-    u_ff, z_next, F_f = feedforward(p, r, x_ref, s.z_hat, dt, s.F_load_f,
-                                    getattr(s, "k_load", 0.0))
-    eps = r[0] - x
-    u_d = u_ff + p["Kp"] * eps + s.v_i
-    phi_r = 0.5 * (1.0 + c_tanh(u_ff / p["e0"]))
-    v = (phi_r * (u_d + s.theta2_hat) / s.theta1_hat
-         + (1.0 - phi_r) * (u_d + s.theta4_hat) / s.theta3_hat)
-    v_max = p["v_max"]
-    s.v_last = s.v
-    s.v = -v_max if v < -v_max else v_max if v > v_max else v  # clip(), inline: per sample
-    if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
-        s.v_i += p["Ki"] * eps * dt
-    if p["omega_L"] > 0.0:
-        F_meas = p["A_c"] * p_L - F_f - p["m_c"] * r[2]  # the load estimate, for the record
-        s.F_load_hat += -c_expm1(-p["omega_L"] * dt) * (F_meas - s.F_load_hat)
-    s.u_ff, s.z_hat, s.e = u_ff, z_next, -eps
-    s.x_last, s.p_L_last, s.dt_last = x, p_L, dt
-    prefilter.advance(s, x_ref, p["ref_omega"], dt)
+    s.win_volume = p["A_c"] * x + p_L * p["V_t"] / (4.0 * p["beta_e"])

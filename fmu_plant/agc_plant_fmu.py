@@ -44,23 +44,20 @@ class AgcPlant(Fmi2Slave):
         return physics.validate_parameters(values) or sensors.validate(values)
 
     def initialize(self):
-        self.params = self.parameter_values()
+        self.params = physics.Plant(self.parameter_values())  # its step reads no dict
         self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
         sensors.reset(self, self.params, self.x, self.xdot, self.p_L)
 
     def after_restore(self):
-        self.params = self.parameter_values()
+        self.params = physics.Plant(self.parameter_values())
 
     def step(self, current_time, step_size):
-        state = (self.x, self.xdot, self.p_L, self.z)
-        try:
-            state = physics.advance(state, (self.v, self.F_load, self.k_load, self.x_load),
-                                    step_size, self.params)
-        except physics.StepRefused as refusal:  # beyond the work bound of one call
-            return str(refusal)
-        self._publish(state)
-        sensors.measure(self, self.params, self.x, self.xdot, self.p_L, step_size)
-        return None
+        # the physics' step on this slave's variables; a refusal (beyond the work bound of one
+        # call) leaves them as they were
+        refusal = physics.step(self, step_size, self.params)
+        if refusal is None:
+            sensors.measure(self, self.params, self.x, self.xdot, self.p_L, step_size)
+        return refusal
 
     def _publish(self, state):
         # the order of physics.OUTPUT_NAMES

@@ -111,6 +111,68 @@ def load_inputs(u):
     return u[0], u[1], 0.0, 0.0
 
 
+#: the parameters :func:`advance` and :func:`step` read, held by :class:`Plant` as attributes
+STEP_PARAMETERS = ("V_t", "A_c", "m_c", "C_t", "beta_e", "K_m", "D_p", "sigma0", "sigma1",
+                   "sigma2", "F_c", "F_s", "v_s", "stribeck_exponent", "m_r", "m_l", "b_r",
+                   "b_l", "max_substep")
+
+
+class Plant(dict):
+    """The plant's parameters as a read-only mapping, which every function here takes, with the
+    values a step reads also held as attributes: C doubles in the compiled core
+    (``physics.pxd``), so that :func:`advance` and :func:`step` read no dict and box no float.
+
+    Build one per parameter set, ``Plant(params)`` from any mapping with the names of
+    :data:`PARAMETERS` (more names are kept too: a slave's sensor parameters); :func:`advance`
+    builds one itself from a plain mapping. ``end_x``, ``end_xdot``, ``end_p_L``, ``end_z``
+    hold the state at the end of the last step integrated with it (:func:`_integrate`).
+    """
+
+    def __init__(self, params):
+        dict.__init__(self, params)
+        self.V_t, self.A_c, self.m_c = params["V_t"], params["A_c"], params["m_c"]
+        self.C_t, self.beta_e = params["C_t"], params["beta_e"]
+        self.K_m, self.D_p = params["K_m"], params["D_p"]
+        self.sigma0, self.sigma1 = params["sigma0"], params["sigma1"]
+        self.sigma2, self.F_c, self.F_s = params["sigma2"], params["F_c"], params["F_s"]
+        self.v_s, self.stribeck_exponent = params["v_s"], params["stribeck_exponent"]
+        self.m_r, self.m_l, self.b_r, self.b_l = (params["m_r"], params["m_l"], params["b_r"],
+                                                  params["b_l"])
+        self.max_substep = params["max_substep"]
+        self.end_x = self.end_xdot = self.end_p_L = self.end_z = 0.0
+
+    # read-only: the attributes are a copy, which a changed entry would leave behind
+    def __setitem__(self, key, value):
+        raise _read_only()
+
+    def __delitem__(self, key):
+        raise _read_only()
+
+    def update(self, *args, **kwargs):
+        raise _read_only()
+
+    def setdefault(self, *args):
+        raise _read_only()
+
+    def pop(self, *args):
+        raise _read_only()
+
+    def popitem(self):
+        raise _read_only()
+
+    def clear(self):
+        raise _read_only()
+
+
+def _read_only():
+    return TypeError("Plant parameters are read-only: build a new Plant from a changed mapping")
+
+
+def plant(params) -> Plant:
+    """``params`` as a :class:`Plant` (itself when it is one)."""
+    return params if type(params) is Plant else Plant(params)
+
+
 def validate_parameters(params) -> list[str]:
     """Every physically impossible value in ``params``, as messages naming the variable.
 
@@ -148,6 +210,13 @@ def friction_force(xdot, z, params):
     """LuGre friction ``F_f = sigma0 z + sigma1 dz/dt + sigma2 xdot`` [N]."""
     zdot = bristle_rate(xdot, z, params)
     return params["sigma0"] * z + params["sigma1"] * zdot + params["sigma2"] * xdot
+
+
+def _friction(P, xdot, z):
+    """:func:`friction_force` on a :class:`Plant` (its attributes: C doubles compiled)."""
+    g_sigma0 = stribeck_force(xdot, P.F_c, P.F_s, P.v_s, P.stribeck_exponent)
+    zdot = xdot - abs(xdot) * P.sigma0 * z / g_sigma0
+    return P.sigma0 * z + P.sigma1 * zdot + P.sigma2 * xdot
 
 
 def steady_friction(xdot, params):
@@ -239,19 +308,30 @@ def stiffness_bounds(u, params):
     dampers ``sigma1 + sigma2`` on the mass and leakage ``4 beta_e C_t / V_t`` on the pressure.
     Sliding, the bristles add the relaxation rate ``a``, bounded per substep in :func:`advance`.
     """
+    P = plant(params)
     k_load = load_inputs(u)[2]
-    k_p = 4.0 * params["beta_e"] / params["V_t"]
-    omega = c_sqrt((k_p * params["A_c"] ** 2 + params["sigma0"] + abs(k_load)) / params["m_c"])
-    damping = (params["sigma1"] + params["sigma2"]) / params["m_c"] + k_p * params["C_t"]
-    return omega, damping
+    return _omega(P, k_load), _damping(P)
+
+
+def _omega(P, k_load):
+    k_p = 4.0 * P.beta_e / P.V_t
+    return c_sqrt((k_p * P.A_c ** 2 + P.sigma0 + abs(k_load)) / P.m_c)
+
+
+def _damping(P):
+    return (P.sigma1 + P.sigma2) / P.m_c + 4.0 * P.beta_e / P.V_t * P.C_t
 
 
 def largest_substep(u, params):
     """The longest RK4 substep the stiffness allows before any motion: ``max_substep``, at most
     ``OMEGA_STEP / omega`` and ``1 / damping`` (:func:`stiffness_bounds`); 0 when a rate is not
     finite (parameters at the ends of their domains, such as ``V_t`` = 5e-324)."""
-    omega, damping = stiffness_bounds(u, params)
-    h = params["max_substep"]
+    return _largest_substep(plant(params), load_inputs(u)[2])
+
+
+def _largest_substep(P, k_load):
+    omega, damping = _omega(P, k_load), _damping(P)
+    h = P.max_substep
     if not omega * h <= OMEGA_STEP:         # written so that a NaN or inf rate gives h = 0
         h = OMEGA_STEP / omega
     if not damping * h <= 1.0:
@@ -312,33 +392,67 @@ def advance(x, u, dt, params):
     would take longer than a host can wait for one call): beyond it, or when ``dt`` alone needs
     more, :class:`StepRefused` is raised before any result is returned.
 
-    The right-hand side is :func:`derivatives` written inline on local floats: this function is
-    the hot path of every simulation.
+    The right-hand side is :func:`derivatives` written inline on local floats (in
+    :func:`_integrate`, on a :class:`Plant`): this function is the hot path of every simulation.
     """
+    P = plant(params)
     x_c, xdot, p_L, z = x
     v, F_load, k_load, x_load = load_inputs(u)
+    _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt)
+    return P.end_x, P.end_xdot, P.end_p_L, P.end_z
+
+
+def step(s, dt, params):
+    """One communication step of the plant held on the attribute container ``s``: its state
+    ``x``, ``xdot``, ``p_L``, ``z`` advanced over ``dt`` with its inputs ``v``, ``F_load``,
+    ``k_load``, ``x_load`` held (:func:`advance`), then the output map ``F_f``, ``u``, ``q_L``
+    (:func:`output_values`). What the plant FMU runs at every step: on a :class:`Plant` (built
+    once) nothing but the container's attributes is a Python object.
+
+    Returns
+    -------
+    str or None
+        Why the step was refused (:class:`StepRefused`; ``s`` is then unchanged), or None.
+    """
+    P = plant(params)
+    try:
+        _integrate(P, s.x, s.xdot, s.p_L, s.z, s.v, s.F_load, s.k_load, s.x_load, dt)
+    except StepRefused as refusal:
+        return str(refusal)
+    x_c, xdot, p_L, z = P.end_x, P.end_xdot, P.end_p_L, P.end_z
+    dz_u = dead_zone(s.v, P.m_r, P.m_l, P.b_r, P.b_l)
+    s.x, s.xdot, s.p_L, s.z = x_c, xdot, p_L, z
+    s.F_f, s.u, s.q_L = _friction(P, xdot, z), dz_u, P.D_p * P.K_m * dz_u
+    return None
+
+
+def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):
+    """The RK4 of :func:`advance` on plain numbers and a :class:`Plant` ``P``; the state at the
+    end goes to ``P.end_x`` ... ``P.end_z`` (no tuple: C doubles throughout when compiled)."""
     F_load -= k_load * x_load       # F_L = F_load + k_load x_c, with x_c at each stage
-    A_c, m_c, C_t = params["A_c"], params["m_c"], params["C_t"]
-    sigma0, sigma1, sigma2 = params["sigma0"], params["sigma1"], params["sigma2"]
-    F_c, dF = params["F_c"], params["F_s"] - params["F_c"]
-    inv_vs, expo = 1.0 / params["v_s"], params["stribeck_exponent"]
+    A_c, m_c, C_t = P.A_c, P.m_c, P.C_t
+    sigma0, sigma1, sigma2 = P.sigma0, P.sigma1, P.sigma2
+    F_c, dF = P.F_c, P.F_s - P.F_c
+    inv_vs, expo = 1.0 / P.v_s, P.stribeck_exponent
+    # locals: C types when compiled
+    max_substeps, bristle_limit, zero_above = MAX_SUBSTEPS, BRISTLE_LIMIT, EXP_ZERO_ABOVE
     # |w / v_s| is capped where exp(-|w/v_s|^n) is already 0: the power can then not overflow
-    r_cap = EXP_ZERO_ABOVE ** (1.0 / expo) if expo > 1.0 else math.inf
-    k_p = 4.0 * params["beta_e"] / params["V_t"]
-    q_L = load_flow(v, params)
-    h_cap = largest_substep(u, params)
-    if not dt <= MAX_SUBSTEPS * h_cap:
-        omega, damping = stiffness_bounds(u, params)
+    r_cap = zero_above ** (1.0 / expo) if expo > 1.0 else math.inf
+    k_p = 4.0 * P.beta_e / P.V_t
+    q_L = P.D_p * P.K_m * dead_zone(v, P.m_r, P.m_l, P.b_r, P.b_l)
+    h_cap = _largest_substep(P, k_load)
+    if not dt <= max_substeps * h_cap:
+        omega, damping = _omega(P, k_load), _damping(P)
         raise StepRefused(
             f"a step of {dt:g} s needs {dt / h_cap if h_cap else math.inf:.3g} substeps of at most {h_cap:.3g} s "
             f"(oscillation {omega:.4g} rad/s with k_load = {k_load:g} N/m, damping "
-            f"{damping:.3g} 1/s, max_substep = {params['max_substep']:g} s), more than the "
+            f"{damping:.3g} 1/s, max_substep = {P.max_substep:g} s), more than the "
             f"{MAX_SUBSTEPS} one step may take: shorten the communication step, or check the "
             "parameters behind these rates")
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
-    b_step = BRISTLE_STEP / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
-    ceil = math.ceil
-    max_substeps, bristle_limit = MAX_SUBSTEPS, BRISTLE_LIMIT  # locals: C types when compiled
+    bristle_step = BRISTLE_STEP
+    b_step = bristle_step / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
+    ceil = math.ceil  # (raises on inf and NaN, as the pure core does: not C's ceil)
     n_left = ceil(dt / h_cap * (1.0 - 1e-12))
     h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 
@@ -419,7 +533,8 @@ def advance(x, u, dt, params):
         z += h6 * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
         t_left -= h
         n_left -= 1
-    return x_c, xdot, p_L, z
+    P.end_x, P.end_xdot, P.end_p_L, P.end_z = x_c, xdot, p_L, z
+    return 0
 
 
 def hydraulic_natural_frequency(params):
