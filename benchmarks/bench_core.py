@@ -13,7 +13,11 @@ disturbs):
      on its Python loop;
 (b)  the same loop without FMI (``orchestrator.experiment.direct``) on the pure-Python modules of the
      source tree, imported apart from the FMUs' copies;
-(b') the same loop without FMI on the modules the FMUs run (the model's own cost);
+(b') the same loop without FMI on the modules the FMUs run, recording every sample as the
+     direct loop does (its Python loop and numpy rows cost more than the model now);
+(m)  the model's own cost: the calls the two FMUs' steps make (the law's sample, the plant's
+     step and sensors), on the FMUs' own modules and parameter objects, in a bare loop
+     (``loops.model_loop``; its final position is checked against the FMU loop's);
 (e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
      floor of any pythonfmu loop; (e_py) the same on the master's Python loop;
 (c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
@@ -31,7 +35,7 @@ timed in the same children and sweeps, so that "how much faster than REV" comes 
 The children of the cores alternate for ``--rounds`` rounds. The sweep's samples per second
 on one Dask worker (``agc-cosim sweep``'s loop) are measured for every core after that.
 
-Ratios: b'_compiled / limit (the model against machine code), a_compiled / e (the FMU loop
+Ratios: m_compiled / limit (the model against machine code; b' / limit too), a_compiled / e (the FMU loop
 against two empty pythonfmu FMUs), the sweep's rate and libcosim's speed against ``REV``'s;
 a_compiled / b (the FMU loop against the plain-Python loop) and (a_compiled - b'_compiled) / e
 (the FMI layer's overhead against the empty pythonfmu loop).
@@ -140,6 +144,13 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dic
     cases = {"a": run_a, "b": lambda: direct_run(pure_direct, pure_law),
              "b_core": lambda: direct_run(core_direct, core_law), "e": run_e,
              "a_py": on_python_loop(run_a), "e_py": on_python_loop(run_e)}
+    from loops import model_loop
+
+    core_modules = {**isolation.modules_of(folders["plant"]),
+                    **isolation.modules_of(folders["controller"])}
+    model = model_loop(core_modules["fmu_plant.physics"], core_modules["fmu_plant.sensors"],
+                       core_law)
+    cases["m"] = model
     if limit_library is not None:
         import limit
 
@@ -156,7 +167,8 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dic
             times[name].append(time.thread_time() - start)
     loop.run()
     product = direct_run(core_direct, core_law)
-    same = bool((loop.result["plant.x"] == product["x"]).all())
+    same = bool((loop.result["plant.x"] == product["x"]).all()) and \
+        model() == loop.result["plant.x"][-1]
     limit_diff = machine.compare(product) if limit_library is not None else None
     return {"median": {k: statistics.median(v) for k, v in times.items()},
             "loaded": loaded, "a_equals_b_core": same, "master_loop": stepping.describe(),
@@ -312,6 +324,7 @@ def main():
         "a/b": within(core, lambda r: r["a"] / r["b"]),
         "a/e": within(core, lambda r: r["a"] / r["e"]),
         "b_core/limit": within(core, lambda r: r["b_core"] / r["limit"]),
+        "m/limit": within(core, lambda r: r["m"] / r["limit"]),
         "overhead/e": within(core, lambda r: (r["a"] - r["b_core"]) / r["e"]),
         "a_py/b": within(core, lambda r: r["a_py"] / r["b"]),
         "overhead_py/e_py": within(core, lambda r: (r["a_py"] - r["b_core"]) / r["e_py"]),
@@ -331,11 +344,12 @@ def main():
     # the limit column: the model in machine code, on pythonfmu's floor where there is FMI
     lim = m["compiled"]["limit"]
     limits = {"a": m["compiled"]["e"] + lim, "a_py": m["compiled"]["e_py"] + lim, "b": lim,
-              "b_core": lim, "e": m["compiled"]["e"], "e_py": m["compiled"]["e_py"]}
+              "b_core": lim, "m": lim, "e": m["compiled"]["e"], "e_py": m["compiled"]["e_py"]}
     for key, label in (("a", "(a) fmpy master on the FMUs"),
                        ("a_py", "(a_py) the same, the master's Python loop"),
                        ("b", "(b) direct, pure Python, no FMI"),
                        ("b_core", "(b') direct on the FMUs' own modules"),
+                       ("m", "(m) the model's calls alone, FMUs' modules"),
                        ("e", "(e) master on two empty pythonfmu FMUs"),
                        ("e_py", "(e_py) the same, the master's Python loop"),
                        ("c", "(c) libcosim on the FMUs (wall)")):
@@ -349,10 +363,11 @@ def main():
           "code on the floor of two pythonfmu FMUs")
     rc, rp = ratio["compiled"], ratio["pure"]
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
-    print(f"\nb'_compiled / limit = {rc['b_core/limit']:.2f}   (target <= 2: "
-          f"{verdict(rc['b_core/limit'] <= 2.0)}; pure core: {rp['b_core/limit']:.2f}"
-          + (f", {args.baseline}: {ratio['today']['b_core/limit']:.2f}" if "today" in runs
-             else "") + ")")
+    print(f"\nm_compiled / limit = {rc['m/limit']:.2f}   (target <= 2: "
+          f"{verdict(rc['m/limit'] <= 2.0)}; pure core: {rp['m/limit']:.2f}"
+          + (f", {args.baseline}: {ratio['today']['m/limit']:.2f}" if "today" in runs
+             else "") + f"); b'_compiled / limit = {rc['b_core/limit']:.2f} (the direct loop's "
+          "recording included)")
     print(f"a_compiled / e = {rc['a/e']:.2f}   (target <= 1.3: {verdict(rc['a/e'] <= 1.3)}; "
           f"pure core: {rp['a/e']:.2f}"
           + (f", {args.baseline}: {ratio['today']['a/e']:.2f}" if "today" in runs else "") + ")")
@@ -373,7 +388,8 @@ def main():
           f"FMU loop a_pure / a_compiled = {m['pure']['a'] / m['compiled']['a']:.2f}; "
           f"libcosim c_pure / c_compiled = {m['pure']['c'] / m['compiled']['c']:.2f} "
           f"(c/b: compiled {rc['c/b']:.2f}, pure {rp['c/b']:.2f})")
-    print("compiled loop equals the direct loop on its modules to the last bit: "
+    print("compiled loop equals the direct loop on its modules (and (m) its final position) "
+          "to the last bit: "
           f"{all(r['a_equals_b_core'] for r in runs['compiled'])}")
     if not args.no_sweep:
         rates = sweep_rates(folders, args.samples, 3, args.rounds)

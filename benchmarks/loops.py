@@ -2,8 +2,9 @@
 ``bench_core.py`` (one module, so that no benchmark imports another).
 
 (a) :class:`FmpyLoop`, the project's fmpy master on the built FMUs; (b) :func:`direct_run`, the
-same loop on the plain physics and law functions (``orchestrator.experiment.direct``); (c)
-:class:`CosimLoop`, the same FMUs in libcosim; and the timing helpers.
+same loop on the plain physics and law functions (``orchestrator.experiment.direct``); (m)
+:func:`model_loop`, the model calls the FMUs make, alone; (c) :class:`CosimLoop`, the same FMUs
+in libcosim; and the timing helpers.
 """
 from __future__ import annotations
 
@@ -96,6 +97,51 @@ def direct_run(direct=None, law=None):
 
     return direct.simulate(law, None, None, lambda t: X_REF, lambda t: 0.0, dt=1e-3,
                            t_end=3.0, x_ref0=0.0)
+
+
+def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
+    """(m): the model calls the two FMUs make at every step, on the modules ``physics``,
+    ``sensors`` and ``law`` (the FMUs' own in ``bench_core``), in a bare loop: the law's sample
+    (``ControllerSlave.step``), the command passed on, the plant's step and its sensors
+    (``AgcPlant.step``), on containers holding the FMUs' variables and the parameter objects the
+    slaves build. No FMI and no recording: the model's own cost. Returns ``run()``, one 3 s
+    step-up loop from rest (its final position is the FMU loop's)."""
+    from types import SimpleNamespace
+
+    from fmu_common.variables import defaults
+
+    values = dict(physics.DEFAULTS, **defaults(sensors.PARAMETERS))
+    if hasattr(physics, "step"):
+        plant_params, step = physics.Plant(values), physics.step
+    else:  # an older plant (bench_core --baseline): what its AgcPlant.step called
+        plant_params = values
+
+        def step(s, dt, params):
+            state = physics.advance((s.x, s.xdot, s.p_L, s.z), (s.v, s.F_load, s.k_load,
+                                                                 s.x_load), dt, params)
+            s.x, s.xdot, s.p_L, s.z, s.F_f, s.u, s.q_L = physics.output_values(
+                state, (s.v, s.F_load), params)
+    law_params = getattr(law, "Parameters", dict)(defaults(law.PARAMETERS))
+    names = lambda rows: {r.name: r.start for r in rows}  # noqa: E731
+    steps = int(round(t_end / dt))
+
+    def run():
+        plant = SimpleNamespace(**names(sensors.STATES + sensors.OUTPUTS), x=0.0, xdot=0.0,
+                                p_L=0.0, z=0.0, F_f=0.0, u=0.0, q_L=0.0, v=0.0, F_load=0.0,
+                                k_load=0.0, x_load=0.0)
+        sensors.reset(plant, plant_params, 0.0, 0.0, 0.0)
+        ctrl = SimpleNamespace(**names(law.STATES + law.OUTPUTS + law.EXTRA_INPUTS), v=0.0,
+                               x_d=0.0, e=0.0)
+        law.reset(ctrl, law_params, 0.0, 0.0, 0.0, 0.0)
+        update, measure = law.update, sensors.measure
+        for _ in range(steps):
+            update(ctrl, law_params, X_REF, plant.x_m, plant.xdot_m, plant.p_L_m, dt)
+            plant.v = ctrl.v
+            step(plant, dt, plant_params)
+            measure(plant, plant_params, plant.x, plant.xdot, plant.p_L, dt)
+        return plant.x
+
+    return run
 
 
 class CosimLoop:

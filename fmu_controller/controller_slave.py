@@ -52,11 +52,15 @@ class ControllerSlave(GuardedSlave):
         return errors or list(self.LAW.validate(self.parameter_values()))
 
     def initialize(self) -> None:
-        self.params = self.parameter_values()
+        self.params = self._law_parameters()
         self.LAW.reset(self, self.params, self.x_ref, self.x, self.xdot, self.p_L)
 
     def after_restore(self) -> None:
-        self.params = self.parameter_values()
+        self.params = self._law_parameters()
+
+    def _law_parameters(self):
+        """The law's parameter mapping: in its own form (``LAW.Parameters``) where it has one."""
+        return getattr(self.LAW, "Parameters", dict)(self.parameter_values())
 
     def step(self, current_time, step_size):
         self.LAW.update(self, self.params, self.x_ref, self.x, self.xdot, self.p_L, step_size)

@@ -86,6 +86,7 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     errors = law.validate(p)
     if errors:
         raise ValueError("; ".join(errors))
+    p = getattr(law, "Parameters", dict)(p)  # a law's own form, where it has one: read no dict
     pp = dict(physics.DEFAULTS)
     pp.update(plant_params or {})
     ps = defaults(sensor_model.PARAMETERS)
@@ -93,6 +94,7 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     errors = sensor_model.validate(ps)
     if errors:
         raise ValueError("; ".join(errors))
+    pp = physics.Plant(pp)
     if plant_start is None:
         plant_start = (pp["x_start"], pp["xdot_start"], pp["p_L_start"], pp["z_start"])
     state = tuple(float(v) for v in plant_start)

@@ -50,7 +50,7 @@ def simulate(x_ref, duration, stand_params, coupling="stand-first", dt=1e-3, exc
     with the PID still sampled every ``dt``). ``coupling="lagged"`` passes the force without
     its stiffness (``k_load = 0``), as a held input.
     """
-    plant_p = dict(physics.DEFAULTS)
+    plant_p = physics.Plant(physics.DEFAULTS)  # its step reads no dict
     ctrl_p = {s.name: s.start for s in pid.PARAMETERS}
     ctrl_p["ref_omega"] = ref_omega
     profile = stand.coating_profile(stand_params)
