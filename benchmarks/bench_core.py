@@ -48,6 +48,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import importlib.util
 import io
 import json
 import os
@@ -91,9 +92,12 @@ def source_tree_modules():
         sys.path[:] = saved_path
 
 
-def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dict:
+def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None,
+          direct_source: Path | None = None) -> dict:
     """Time (a), (b), (b'), (e) and the machine-code loop (with ``limit_library``) interleaved
-    on the FMUs in ``fmu_dir`` (CPU time of this thread); medians."""
+    on the FMUs in ``fmu_dir`` (CPU time of this thread); medians. (b') runs the direct loop of
+    ``direct_source`` (an ``orchestrator/experiment/direct.py``: a baseline's own, written for
+    its model modules), by default this tree's."""
     import bench_layers
     from loops import X_REF, FmpyLoop, direct_run
     from orchestrator.master import stepping
@@ -110,7 +114,13 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dic
               if n.split(".")[0] in MODEL_PACKAGES and "." in n and getattr(m, "__file__", None)}
     sys.modules.pop("orchestrator.experiment.direct", None)
     with isolation.own_modules(folders["plant"]):   # bound to the plant FMU's modules
-        core_direct = importlib.import_module("orchestrator.experiment.direct")
+        if direct_source is None:
+            core_direct = importlib.import_module("orchestrator.experiment.direct")
+        else:
+            spec = importlib.util.spec_from_file_location("orchestrator.experiment.direct",
+                                                          direct_source)
+            core_direct = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(core_direct)
     core_law = isolation.modules_of(folders["controller"])["fmu_controller.adaptive"]
     with source_tree_modules():
         pure_direct = importlib.import_module("orchestrator.experiment.direct")
@@ -167,8 +177,8 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None) -> dic
             times[name].append(time.thread_time() - start)
     loop.run()
     product = direct_run(core_direct, core_law)
-    same = bool((loop.result["plant.x"] == product["x"]).all()) and \
-        model() == loop.result["plant.x"][-1]
+    same = bool((loop.result["plant.x"] == product["x"]).all()
+                and model() == loop.result["plant.x"][-1])  # a numpy bool is no JSON
     limit_diff = machine.compare(product) if limit_library is not None else None
     return {"median": {k: statistics.median(v) for k, v in times.items()},
             "loaded": loaded, "a_equals_b_core": same, "master_loop": stepping.describe(),
@@ -241,8 +251,10 @@ def build_baseline(rev: str, out: Path) -> Path:
     return folder
 
 
-def run_child(folder: Path, repeats: int, part: str = "--child", limit_library=None) -> dict:
+def run_child(folder: Path, repeats: int, part: str = "--child", limit_library=None,
+              direct_source=None) -> dict:
     extra = ["--limit-library", str(limit_library)] if limit_library else []
+    extra += ["--direct-source", str(direct_source)] if direct_source else []
     proc = subprocess.run([sys.executable, __file__, part, str(folder), "--repeats",
                            str(repeats)] + extra, capture_output=True, text=True, timeout=1200)
     if proc.returncode:
@@ -283,9 +295,11 @@ def main():
     parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--cosim-child", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--limit-library", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--direct-source", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child, args.repeats, args.limit_library)))
+        print(json.dumps(child(args.child, args.repeats, args.limit_library,
+                               args.direct_source)))
         return
     if args.cosim_child:
         print(json.dumps(cosim_child(args.cosim_child, args.repeats)))
@@ -301,7 +315,10 @@ def main():
     runs = {core: [] for core in folders}
     for _ in range(args.rounds):
         for core, folder in folders.items():
-            result = run_child(folder, args.repeats, limit_library=library)
+            direct = (out / f"tree-{args.baseline}" / "orchestrator" / "experiment" / "direct.py"
+                      if core == "today" else None)  # the baseline's loop on its modules
+            result = run_child(folder, args.repeats, limit_library=library,
+                               direct_source=direct)
             result["median"].update(run_child(folder, args.repeats, "--cosim-child")["median"])
             runs[core].append(result)
     for core, results in runs.items():
