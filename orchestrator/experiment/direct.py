@@ -28,6 +28,7 @@ measurements are recorded as ``x_m``, ``xdot_m``, ``p_L_m``. Default: ideal sens
 """
 from __future__ import annotations
 
+import operator
 from types import SimpleNamespace
 
 import numpy as np
@@ -99,10 +100,13 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
         plant_start = (pp["x_start"], pp["xdot_start"], pp["p_L_start"], pp["z_start"])
     state = tuple(float(v) for v in plant_start)
     n = int(round(t_end / dt)) + 1
-    names = [spec.name for spec in law.OUTPUTS]
-    out = {name: np.empty(n) for name in COLUMNS + tuple(names)}
-    cols = [out[name] for name in COLUMNS]
-    est = [out[name] for name in names]
+    names = tuple(spec.name for spec in law.OUTPUTS)
+    # a row a sample as one tuple in a list, the columns made at the end: one list append a
+    # sample instead of a numpy item assignment a value (the values are the same floats)
+    rows = []
+    record = rows.append
+    estimates = operator.attrgetter(*names) if len(names) > 1 else \
+        (lambda s: tuple(getattr(s, name) for name in names))
 
     m = SimpleNamespace(**{spec.name: spec.start for spec in sensor_model.STATES
                            + sensor_model.OUTPUTS})
@@ -134,12 +138,10 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
             else:
                 v = s.v
         u = m_r * (v - b_r) if v >= b_r else m_l * (v - b_l) if v <= b_l else 0.0
-        row = (t, x, xdot, p_L, z, friction(xdot, z, pp), u, s.v, x_d, x - x_d) + sample
-        for col, value in zip(cols, row):
-            col[k] = value
-        for col, name in zip(est, names):
-            col[k] = getattr(s, name)
+        record((t, x, xdot, p_L, z, friction(xdot, z, pp), u, s.v, x_d, x - x_d) + sample
+               + estimates(s))
         if k < n - 1 and not plant_first:
             state = advance(state, (v, F_load_fn(t)), dt, pp)
             measure(m, ps, state[0], state[1], state[2], dt)
-    return out
+    table = np.array(rows, dtype=float).reshape(n, len(COLUMNS) + len(names)).T.copy()
+    return dict(zip(COLUMNS + names, table))
