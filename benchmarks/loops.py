@@ -225,3 +225,52 @@ def _physics_file():
                     for m in isolation._OWN.values()} - {""})
     module = sys.modules.get("fmu_plant.physics")
     return files[0] if files else getattr(module, "__file__", None)
+
+
+def slave_loops(plant_cls, controller_cls, plant_resources, controller_resources,
+                t_end: float = 3.0, dt: float = 1e-3):
+    """(g): the two FMUs' slave classes (``AgcPlant``, the controller: the FMUs' own modules in
+    ``bench_core``) called directly in Python as the master calls the FMUs, no binary: each step
+    the controller's inputs set from the plant's measured outputs (``set_real``/``get_real`` by
+    value reference, :data:`~orchestrator.master.system.AGC_WIRING`), its ``do_step``, ``v``
+    passed on, the plant's ``do_step``. Returns ``{"fmi": run, "step": run}``: ``"step"``
+    calls each slave's ``step`` (the model) where ``"fmi"`` calls ``do_step`` (the model behind
+    the slave core's guards, rollback snapshot and finiteness check), the same get and set
+    otherwise. Each ``run()`` is one 3 s step-up loop from rest on fresh instances and returns
+    the plant's final ``x``."""
+    steps = int(round(t_end / dt))
+
+    def fresh(cls, resources):
+        slave = cls(instance_name="bench", resources=str(resources), logger=None)
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        return slave
+
+    def vrs(slave, names):
+        by_name = {var.name: vr for vr, var in slave.vars.items()}
+        return [by_name[name] for name in names]
+
+    def loop(method):
+        def run():
+            plant = fresh(plant_cls, plant_resources)
+            ctrl = fresh(controller_cls, controller_resources)
+            measured = vrs(plant, [s.split(".")[1] for s, t in AGC_WIRING
+                             if s.startswith("plant.")])
+            inputs = vrs(ctrl, [t.split(".")[1] for s, t in AGC_WIRING
+                             if s.startswith("plant.")])
+            command, drive = vrs(ctrl, ["v"]), vrs(plant, ["v"])
+            ctrl.set_real(vrs(ctrl, ["x_ref"]), [X_REF])
+            step_ctrl, step_plant = getattr(ctrl, method), getattr(plant, method)
+            get_p, set_c, get_c, set_p = (plant.get_real, ctrl.set_real, ctrl.get_real,
+                                          plant.set_real)
+            for k in range(steps):
+                t = k * dt
+                set_c(inputs, get_p(measured))
+                step_ctrl(t, dt)
+                set_p(drive, get_c(command))
+                step_plant(t, dt)
+            return plant.x
+        return run
+
+    return {"fmi": loop("do_step"), "step": loop("step")}

@@ -44,6 +44,8 @@ from fmu_common.model_core import describe as describe_core
 from fmu_common.variables import domain_error
 
 _INF = math.inf
+#: the fast inputs after Terminate: none (every set goes to the checks, which refuse it)
+_NO_INPUTS: dict = {}
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
 #: The shortest communication step a model takes [s]. A shorter one only moves the FMU's clock
@@ -118,13 +120,14 @@ class SlaveCore:
                 self.register_variable(var)
                 self._by_name[spec.name] = (spec, var)
                 self._kind_by_name[spec.name] = kind
-        # Hot paths of get/set: names by value reference, and the inputs with their limits
-        # (finite, so that a comparison refuses inf as well as NaN).
+        # Hot paths of get/set: names by value reference, and the inputs with their bounds
+        # (finite, so that a comparison refuses inf as well as NaN; both signs stored, so that
+        # a set compares without negating a float).
         self._names_by_vr = [var.name for var in self.vars.values()]
-        self._fast_inputs = {
-            self._by_name[s.name][1].value_reference:
-                (s.name, min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max))
-            for s in self.INPUTS}
+        self._fast_inputs = {}
+        for s in self.INPUTS:
+            limit = min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max)
+            self._fast_inputs[self._by_name[s.name][1].value_reference] = (s.name, -limit, limit)
         # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
         # read from the instance dict in one C-level call for the rollback snapshot and the
         # finiteness check (every variable is a plain instance attribute: checked above).
@@ -378,13 +381,18 @@ class SlaveCore:
     def set_real(self, vrs, values):
         try:
             # an input within its limits: stored at once; anything else is checked in _set_one
-            fast = self._fast_inputs if self._mode != "terminated" else {}
+            # (per call: the instance dict and the lookup bound once; per value: one lookup,
+            # two comparisons, one store)
+            fast = (self._fast_inputs if self._mode != "terminated" else _NO_INPUTS).get
+            variables = self.__dict__
             for vr, value in zip(vrs, values):
-                entry = fast.get(vr)
-                if entry is not None and -entry[1] <= value <= entry[1]:
-                    self.__dict__[entry[0]] = value
-                else:
-                    self._set_one(self._names_by_vr[vr], value)
+                entry = fast(vr)
+                if entry is not None:
+                    name, low, high = entry
+                    if low <= value <= high:
+                        variables[name] = value
+                        continue
+                self._set_one(self._names_by_vr[vr], value)
         except Exception:
             self.log_error(f"{self.CALLS['SetReal']} failed:\n" + traceback.format_exc())
 
