@@ -59,6 +59,7 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
@@ -154,13 +155,16 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None,
     cases = {"a": run_a, "b": lambda: direct_run(pure_direct, pure_law),
              "b_core": lambda: direct_run(core_direct, core_law), "e": run_e,
              "a_py": on_python_loop(run_a), "e_py": on_python_loop(run_e)}
-    from loops import model_loop
+    from loops import model_loop, slave_loops
 
     core_modules = {**isolation.modules_of(folders["plant"]),
                     **isolation.modules_of(folders["controller"])}
     model = model_loop(core_modules["fmu_plant.physics"], core_modules["fmu_plant.sensors"],
                        core_law)
     cases["m"] = model
+    slaves = slave_loops(*(_slave_class(folders[name]) for name in ("plant", "controller")),
+                         *(Path(folders[name]) / "resources" for name in ("plant", "controller")))
+    cases["g"], cases["g_step"] = slaves["fmi"], slaves["step"]
     if limit_library is not None:
         import limit
 
@@ -177,12 +181,25 @@ def child(fmu_dir: Path, repeats: int, limit_library: Path | None = None,
             times[name].append(time.thread_time() - start)
     loop.run()
     product = direct_run(core_direct, core_law)
-    same = bool((loop.result["plant.x"] == product["x"]).all()
-                and model() == loop.result["plant.x"][-1])  # a numpy bool is no JSON
+    final = loop.result["plant.x"][-1]
+    same = bool((loop.result["plant.x"] == product["x"]).all() and model() == final
+                and slaves["fmi"]() == final == slaves["step"]())  # a numpy bool is no JSON
     limit_diff = machine.compare(product) if limit_library is not None else None
     return {"median": {k: statistics.median(v) for k, v in times.items()},
             "loaded": loaded, "a_equals_b_core": same, "master_loop": stepping.describe(),
             "a_loop": loop.result.meta["master_loop"], "limit_diff": limit_diff}
+
+
+def _slave_class(unzipdir):
+    """The slave class of the FMU unpacked in ``unzipdir``, from its own script and modules."""
+    from orchestrator.master import isolation
+
+    resources = Path(unzipdir) / "resources"
+    script = (resources / "slavemodule.txt").read_text().strip()
+    with isolation.own_modules(unzipdir):
+        module = importlib.import_module(script)
+    name = ET.parse(Path(unzipdir) / "modelDescription.xml").getroot().get("modelName")
+    return getattr(module, name)
 
 
 def cosim_child(fmu_dir: Path, repeats: int) -> dict:
@@ -367,6 +384,8 @@ def main():
                        ("b", "(b) direct, pure Python, no FMI"),
                        ("b_core", "(b') direct on the FMUs' own modules"),
                        ("m", "(m) the model's calls alone, FMUs' modules"),
+                       ("g", "(g) the slaves called in Python, do_step"),
+                       ("g_step", "(g_step) the same, step instead of do_step"),
                        ("e", "(e) master on two empty pythonfmu FMUs"),
                        ("e_py", "(e_py) the same, the master's Python loop"),
                        ("c", "(c) libcosim on the FMUs (wall)")):
@@ -378,6 +397,14 @@ def main():
           f"{max(d[0] for d in diffs):.1e} of each column's range, equal to the last bit: "
           f"{all(d[1] for d in diffs)}; e + limit in the rows of (a): the model in machine "
           "code on the floor of two pythonfmu FMUs")
+    us = lambda s: 1e6 * s / round(T / 1e-3)  # noqa: E731 - us per step
+    for core in cores:
+        r = m[core]
+        print(f"{header[core]}: the FMI layer's Python part per step (both FMUs) g - m = "
+              f"{us(r['g'] - r['m']):.2f} us: the guards, snapshot and check of do_step g - "
+              f"g_step = {us(r['g'] - r['g_step']):.2f} us, get/set and the slaves' step "
+              f"methods g_step - m = {us(r['g_step'] - r['m']):.2f} us; the binaries and the "
+              f"master a - g = {us(r['a'] - r['g']):.2f} us, e = {us(m['compiled']['e']):.2f} us")
     rc, rp = ratio["compiled"], ratio["pure"]
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
     print(f"\nm_compiled / limit = {rc['m/limit']:.2f}   (target <= 2: "
