@@ -14,10 +14,14 @@ disturbs):
 (b)  the same loop without FMI (``orchestrator.experiment.direct``) on the pure-Python modules of the
      source tree, imported apart from the FMUs' copies;
 (b') the same loop without FMI on the modules the FMUs run, recording every sample as the
-     direct loop does (its Python loop and numpy rows cost more than the model now);
+     direct loop does (its Python loop and recording cost nearly what the model does);
 (m)  the model's own cost: the calls the two FMUs' steps make (the law's sample, the plant's
      step and sensors), on the FMUs' own modules and parameter objects, in a bare loop
      (``loops.model_loop``; its final position is checked against the FMU loop's);
+(g)  the two FMUs' slave classes (their own scripts and modules) called in Python as the
+     master calls the FMUs, no binary (``loops.slave_loops``), and (g_step) the same calling
+     ``step`` instead of ``do_step``: g - g_step is what do_step's guards, snapshot and check
+     cost, g_step - m the get/set calls and the slaves' step methods, a - g the binaries;
 (e)  the master on two empty pythonfmu FMUs (one input, one output, nothing in doStep): the
      floor of any pythonfmu loop; (e_py) the same on the master's Python loop;
 (c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
