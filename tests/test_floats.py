@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from fmu_common.floats import EXP_ZERO_ABOVE, exp_neg_power
+from fmu_common.floats import C_MATH, EXP_ZERO_ABOVE, exp_neg_power
 
 
 @pytest.mark.parametrize("r, n", [(0.0, 2.0), (0.5, 2.0), (1.0, 1e12), (3.0, 2.0), (0.9, 1e3),
@@ -35,9 +35,15 @@ def test_bind_c_math_binds_the_python_functions_and_keeps_what_is_there():
     assert all(getattr(math, name[2:]) is function for name, function in C_MATH.items())
 
 
-def test_the_modules_that_call_c_math_names_have_them_bound_as_python():
-    from fmu_controller import adaptive
-    from fmu_plant import physics
+@pytest.mark.parametrize("name", ["fmu_plant.physics", "fmu_plant.stand",
+                                  "fmu_controller.reference_model"])
+def test_the_modules_that_call_c_math_names_have_them_bound_as_python(name):
+    import importlib
+    import re
 
-    for module in (physics, adaptive):
-        assert module.c_exp is math.exp and module.c_sqrt is math.sqrt
+    module = importlib.import_module(name)
+    with open(module.__file__, encoding="utf-8") as source:
+        called = set(re.findall(r"\b(c_[a-z0-9]+)\(", source.read())) & set(C_MATH)
+    assert called, f"{name} calls none of the C math names"
+    for c_name in called:
+        assert getattr(module, c_name) is getattr(math, c_name[2:]), c_name
