@@ -2,8 +2,9 @@
 ``bench_core.py`` (one module, so that no benchmark imports another).
 
 (a) :class:`FmpyLoop`, the project's fmpy master on the built FMUs; (b) :func:`direct_run`, the
-same loop on the plain physics and law functions (``orchestrator.experiment.direct``); (c)
-:class:`CosimLoop`, the same FMUs in libcosim; and the timing helpers.
+same loop on the plain physics and law functions (``orchestrator.experiment.direct``); (m)
+:func:`model_loop`, the model calls the FMUs make, alone; (c) :class:`CosimLoop`, the same FMUs
+in libcosim; and the timing helpers.
 """
 from __future__ import annotations
 
@@ -98,6 +99,51 @@ def direct_run(direct=None, law=None):
                            t_end=3.0, x_ref0=0.0)
 
 
+def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
+    """(m): the model calls the two FMUs make at every step, on the modules ``physics``,
+    ``sensors`` and ``law`` (the FMUs' own in ``bench_core``), in a bare loop: the law's sample
+    (``ControllerSlave.step``), the command passed on, the plant's step and its sensors
+    (``AgcPlant.step``), on containers holding the FMUs' variables and the parameter objects the
+    slaves build. No FMI and no recording: the model's own cost. Returns ``run()``, one 3 s
+    step-up loop from rest (its final position is the FMU loop's)."""
+    from types import SimpleNamespace
+
+    from fmu_common.variables import defaults
+
+    values = dict(physics.DEFAULTS, **defaults(sensors.PARAMETERS))
+    if hasattr(physics, "step"):
+        plant_params, step = physics.Plant(values), physics.step
+    else:  # an older plant (bench_core --baseline): what its AgcPlant.step called
+        plant_params = values
+
+        def step(s, dt, params):
+            state = physics.advance((s.x, s.xdot, s.p_L, s.z), (s.v, s.F_load, s.k_load,
+                                                                 s.x_load), dt, params)
+            s.x, s.xdot, s.p_L, s.z, s.F_f, s.u, s.q_L = physics.output_values(
+                state, (s.v, s.F_load), params)
+    law_params = getattr(law, "Parameters", dict)(defaults(law.PARAMETERS))
+    names = lambda rows: {r.name: r.start for r in rows}  # noqa: E731
+    steps = int(round(t_end / dt))
+
+    def run():
+        plant = SimpleNamespace(**names(sensors.STATES + sensors.OUTPUTS), x=0.0, xdot=0.0,
+                                p_L=0.0, z=0.0, F_f=0.0, u=0.0, q_L=0.0, v=0.0, F_load=0.0,
+                                k_load=0.0, x_load=0.0)
+        sensors.reset(plant, plant_params, 0.0, 0.0, 0.0)
+        ctrl = SimpleNamespace(**names(law.STATES + law.OUTPUTS + law.EXTRA_INPUTS), v=0.0,
+                               x_d=0.0, e=0.0)
+        law.reset(ctrl, law_params, 0.0, 0.0, 0.0, 0.0)
+        update, measure = law.update, sensors.measure
+        for _ in range(steps):
+            update(ctrl, law_params, X_REF, plant.x_m, plant.xdot_m, plant.p_L_m, dt)
+            plant.v = ctrl.v
+            step(plant, dt, plant_params)
+            measure(plant, plant_params, plant.x, plant.xdot, plant.p_L, dt)
+        return plant.x
+
+    return run
+
+
 class CosimLoop:
     """(c): the FMUs in a libcosim execution; the set-point steps after the first 1 ms step
     (libcosim initialises on its first step), then 2999 steps."""
@@ -179,3 +225,52 @@ def _physics_file():
                     for m in isolation._OWN.values()} - {""})
     module = sys.modules.get("fmu_plant.physics")
     return files[0] if files else getattr(module, "__file__", None)
+
+
+def slave_loops(plant_cls, controller_cls, plant_resources, controller_resources,
+                t_end: float = 3.0, dt: float = 1e-3):
+    """(g): the two FMUs' slave classes (``AgcPlant``, the controller: the FMUs' own modules in
+    ``bench_core``) called directly in Python as the master calls the FMUs, no binary: each step
+    the controller's inputs set from the plant's measured outputs (``set_real``/``get_real`` by
+    value reference, :data:`~orchestrator.master.system.AGC_WIRING`), its ``do_step``, ``v``
+    passed on, the plant's ``do_step``. Returns ``{"fmi": run, "step": run}``: ``"step"``
+    calls each slave's ``step`` (the model) where ``"fmi"`` calls ``do_step`` (the model behind
+    the slave core's guards, rollback snapshot and finiteness check), the same get and set
+    otherwise. Each ``run()`` is one 3 s step-up loop from rest on fresh instances and returns
+    the plant's final ``x``."""
+    steps = int(round(t_end / dt))
+
+    def fresh(cls, resources):
+        slave = cls(instance_name="bench", resources=str(resources), logger=None)
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        return slave
+
+    def vrs(slave, names):
+        by_name = {var.name: vr for vr, var in slave.vars.items()}
+        return [by_name[name] for name in names]
+
+    def loop(method):
+        def run():
+            plant = fresh(plant_cls, plant_resources)
+            ctrl = fresh(controller_cls, controller_resources)
+            measured = vrs(plant, [s.split(".")[1] for s, t in AGC_WIRING
+                             if s.startswith("plant.")])
+            inputs = vrs(ctrl, [t.split(".")[1] for s, t in AGC_WIRING
+                             if s.startswith("plant.")])
+            command, drive = vrs(ctrl, ["v"]), vrs(plant, ["v"])
+            ctrl.set_real(vrs(ctrl, ["x_ref"]), [X_REF])
+            step_ctrl, step_plant = getattr(ctrl, method), getattr(plant, method)
+            get_p, set_c, get_c, set_p = (plant.get_real, ctrl.set_real, ctrl.get_real,
+                                          plant.set_real)
+            for k in range(steps):
+                t = k * dt
+                set_c(inputs, get_p(measured))
+                step_ctrl(t, dt)
+                set_p(drive, get_c(command))
+                step_plant(t, dt)
+            return plant.x
+        return run
+
+    return {"fmi": loop("do_step"), "step": loop("step")}
