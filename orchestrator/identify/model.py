@@ -114,6 +114,7 @@ def simulate(physics, v, load, dt, params: dict, state0,
         When the plant refuses a step (its message says why).
     """
     advance = physics.advance
+    params = physics.plant(params)  # the typed parameters once, not one per sample
     n = len(v)
     xs, ps = [0.0] * n, [0.0] * n
     state = state0
