@@ -43,12 +43,13 @@ from pathlib import Path
 #: slave classes (:data:`SLAVE_MODULES`).
 #: Of ``fmu_common`` (the FMI layer) only the modules of :data:`COMPILED_ONLY` are: the
 #: version-neutral slave core, whose ``doStep``, ``fmi2GetReal`` and ``fmi2SetReal`` run at
-#: every step, and the float helpers the physics calls. Not the adapters: the FMI 2 one's
+#: every step, the float helpers the physics calls, and the material delay line the stand and
+#: the gauge controller push to and read at every step. Not the adapters: the FMI 2 one's
 #: pythonfmu workaround reads the caller's frame in ``__init_subclass__``, and a compiled
 #: function has no frame.
 COMPILED_PACKAGES = ("fmu_plant", "fmu_controller", "fmu_common")
 #: packages of which only these modules are compiled
-COMPILED_ONLY = {"fmu_common": ("core.py", "floats.py")}
+COMPILED_ONLY = {"fmu_common": ("core.py", "delay.py", "floats.py")}
 #: Modules of those packages that hold slave classes stay source: the FMI 3.0 build derives each
 #: FMU's version-neutral model from its FMI 2.0 class (fmu_common.core.model_of) by rebinding
 #: the zero-argument ``super()`` of its methods, and a compiled method has no such cell
