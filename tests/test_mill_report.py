@@ -143,6 +143,7 @@ def test_the_mill_report_on_a_short_coil(stand_fmus, short_coil, tmp_path, monke
     short = coil.load(short_coil)
     monkeypatch.setattr(mill_report, "NOISE_FROM", 1.0)
     monkeypatch.setattr(mill_report, "NOISE_STOP", 3.0)
+    monkeypatch.setattr(mill_report, "MODULUS_RATIOS", (1.0, 1.3))
     report = mill_report.generate(stand_fmus, tmp_path / "mill.md", jobs=1, coils=[short])
     text = (tmp_path / "mill.md").read_text()
     for fragment in ("## short", "| monitor, adaptive |", "| monitor, pid |", "| force |",
@@ -155,3 +156,13 @@ def test_the_mill_report_on_a_short_coil(stand_fmus, short_coil, tmp_path, monke
     assert table["force"]["F_max_dev_pct"] < table["monitor, adaptive"]["F_max_dev_pct"]
     gains = report["noise"]["gains"]
     assert 0.0 < gains["thickness gauge"] and 0.0 < gains["load cell"]
+    # the modulus section: on the mill as modelled it is the table's own run (seed 1), and its
+    # verdict names the first mill whose force ran away in its own rows
+    section = text.split("## How exact the mill modulus must be", 1)[1].split("\n## ", 1)[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in section.splitlines()
+            if line.startswith("| 1.")]
+    assert [r[0] for r in rows] == ["1.00", "1.30"]
+    assert rows[0][1] == f"{table['monitor, adaptive']['h_2sigma_um']:.3f}"
+    away = [r[0] for r in rows if float(r[3]) > mill_report.RUNAWAY_PCT]
+    assert (f"at {away[0]} times its model the loop runs away" in section) if away else \
+        ("no loop runs away" in section)
