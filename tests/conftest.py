@@ -121,6 +121,28 @@ def p_controller_fmu(tmp_path_factory) -> Path:
     return Path(path)
 
 
+@pytest.fixture(scope="module")
+def client():
+    """A campaign's own local Dask cluster of two workers, as ``agc-cosim sweep`` starts it
+    (one per test module; a module that needs another cluster overrides this fixture)."""
+    pytest.importorskip("distributed")
+    from orchestrator.studies import sweep
+
+    client, cluster = sweep.start_client(None, 2)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_dir):
+    """The FMUs of the position loop's campaigns: the plant and the adaptive controller (a
+    module that runs other FMUs overrides this fixture)."""
+    require_fmu(fmu_dir, "AgcPlant")
+    require_fmu(fmu_dir, "AdaptiveBacksteppingController")
+    return fmu_dir
+
+
 @pytest.fixture
 def opened():
     """``open_(path, start_values=None, name=...)``: a started :class:`fmu_harness.Harness`,

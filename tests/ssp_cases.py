@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from conftest import require_fmu, require_fmu3
 from orchestrator.archives import ssp
 from orchestrator.experiment import scenario as scenarios
 from orchestrator.experiment.loop import loop_system
@@ -13,6 +14,15 @@ from orchestrator.mill import coil, stand as mill
 LOOP_NAMES = ("plant.x", "plant.xdot", "plant.p_L", "plant.x_m", "controller.v", "controller.x_d")
 STAND_NAMES = ("plant.x", "plant.p_L", "stand.F", "stand.h", "stand.h_gauge")
 MODES = tuple(coil.MODES)
+
+
+def fmus(version: str, fmu_dir: Path, fmu3_dir: Path, names) -> Path:
+    """The folder of the FMI ``version`` ("2" or "3") FMUs, each of ``names`` required there."""
+    require = require_fmu if version == "2" else require_fmu3
+    folder = fmu_dir if version == "2" else fmu3_dir
+    for name in names:
+        require(folder, name)
+    return folder
 
 
 def loop_case(fmus: Path, controller: str, sensors: str, folder: Path, stop_time: float):

@@ -28,24 +28,15 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import require_fmu, require_fmu3
 from orchestrator import build
 from orchestrator.archives import hosts, ssp
 from orchestrator.mill import stand as mill
-from ssp_cases import LOOP_NAMES, MODES, STAND_NAMES, loop_case, stand_case
+from ssp_cases import LOOP_NAMES, MODES, STAND_NAMES, fmus, loop_case, stand_case
 
 pytest.importorskip("fmpy.ssp.simulation")
 
 LOOP_STOP = 1.0
 STAND_STOP = 0.5
-
-
-def fmus(version, fmu_dir, fmu3_dir, names):
-    require = require_fmu if version == "2" else require_fmu3
-    folder = fmu_dir if version == "2" else fmu3_dir
-    for name in names:
-        require(folder, name)
-    return folder
 
 
 def same(theirs: dict, ours: dict, names, rel=1e-9):

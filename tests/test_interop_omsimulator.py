@@ -18,25 +18,17 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import require_fmu, require_fmu3
+from conftest import require_fmu
 from orchestrator import build
 from orchestrator.archives import omsimulator
 from orchestrator.mill import stand as mill
-from ssp_cases import LOOP_NAMES, MODES, STAND_NAMES, loop_case, stand_case
+from ssp_cases import LOOP_NAMES, MODES, STAND_NAMES, fmus, loop_case, stand_case
 
 pytestmark = pytest.mark.skipif(omsimulator.home() is None,
                                 reason=f"set {omsimulator.VARIABLE} to an OMSimulator install "
                                        "prefix to run the archives in OMSimulator")
 LOOP_STOP = 3.0   # the whole step-up: its last step is OMSimulator's 2.2e-13 s remainder
 STAND_STOP = 1.5
-
-
-def fmus(version, fmu_dir, fmu3_dir, names):
-    require = require_fmu if version == "2" else require_fmu3
-    folder = fmu_dir if version == "2" else fmu3_dir
-    for name in names:
-        require(folder, name)
-    return folder
 
 
 def check(label, archive, step, ours, names, stop_time):

@@ -26,21 +26,6 @@ CONTROLLER = "adaptive"
 STOP = 0.3
 
 
-@pytest.fixture(scope="module")
-def client():
-    client, cluster = sweep.start_client(None, 2)
-    yield client
-    client.close()
-    cluster.close()
-
-
-@pytest.fixture(scope="module")
-def fmus(fmu_dir):
-    require_fmu(fmu_dir, "AgcPlant")
-    require_fmu(fmu_dir, "AdaptiveBacksteppingController")
-    return fmu_dir
-
-
 def one_by_one(fmus, values):
     """The metrics of ``agc-cosim run --set ...`` for one sample, in this process."""
     args = argparse.Namespace(scenario="step-up", step=None, stop_time=STOP, gains=None,

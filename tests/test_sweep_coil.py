@@ -37,14 +37,6 @@ COIL = {"kind": "coil", "description": "2 s of graphite anode at 30 m/min",
 
 
 @pytest.fixture(scope="module")
-def client():
-    client, cluster = sweep.start_client(None, 2)
-    yield client
-    client.close()
-    cluster.close()
-
-
-@pytest.fixture(scope="module")
 def fmus(fmu_dir):
     for name in mill.stand_fmus() + ("PidController",):
         require_fmu(fmu_dir, name)

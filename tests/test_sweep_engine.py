@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, require_fmu
+from conftest import ROOT
 from orchestrator import cli
 from orchestrator.master.fmi import CosimError
 from orchestrator.studies import sweep, sweep_cluster, sweep_engine
@@ -47,13 +47,6 @@ def client():
     yield client
     client.close()
     cluster.close()
-
-
-@pytest.fixture(scope="module")
-def fmus(fmu_dir):
-    require_fmu(fmu_dir, "AgcPlant")
-    require_fmu(fmu_dir, "AdaptiveBacksteppingController")
-    return fmu_dir
 
 
 def read(path):
