@@ -74,20 +74,13 @@ def parse_spec(text: str, defaults: dict | None = None) -> dict:
             raise CosimError(f"--data {text}: {item!r} is not KEY=VALUE with a key of "
                              f"{', '.join(SPEC_KEYS)}{close_matches(key, SPEC_KEYS)}")
         spec[key] = value.strip()
-    for key in ("v_lag",):
+    for key, kind, what in (("v_lag", int, "an integer"), ("start", float, "a number"),
+                            ("stop", float, "a number")):
         if key in spec:
             try:
-                spec[key] = int(spec[key])
+                spec[key] = kind(spec[key])
             except ValueError:
-                raise CosimError(f"--data {text}: {key} = {spec[key]!r} is not an integer") \
-                    from None
-    for key in ("start", "stop"):
-        if key in spec:
-            try:
-                spec[key] = float(spec[key])
-            except ValueError:
-                raise CosimError(f"--data {text}: {key} = {spec[key]!r} is not a number") \
-                    from None
+                raise CosimError(f"--data {text}: {key} = {spec[key]!r} is not {what}") from None
     return spec
 
 
