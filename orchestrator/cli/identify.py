@@ -227,6 +227,8 @@ def identify_stand(args):
 
 @_identify.configure
 def _arguments(parser):
+    from orchestrator.mill import coil
+
     sub = parser.add_subparsers(dest="target", required=True, metavar="WHAT")
     p = sub.add_parser("plant", help="the cylinder from logs of commissioning tests",
                        description="Fit the cylinder's parameters to logged drive voltage, "
@@ -292,7 +294,7 @@ def _arguments(parser):
                         "springback")
     s.add_argument("--electrode", default="graphite", metavar="NAME|FILE.json",
                    help="the strip's other values (foil, coating, sides): a shipped electrode "
-                        "(graphite, nmc) or a user's file")
+                        f"({', '.join(coil.electrode_names())}) or a user's file")
     s.add_argument("--set", action="append", default=[], metavar="stand.NAME=VALUE")
     s.add_argument("--name", default="identified-stand")
     s.add_argument("--output-dir", type=Path, default=Path("results/identify-stand"))
