@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import require_fmu, require_fmu3
+from conftest import ROOT, require_fmu, require_fmu3
 from fmu_plant import physics
 from test_c_host import HERE, X_REF, Unzipped, compile_host, explain, libpython, unzipper
 from test_c_host import run_host as run_c_host
@@ -140,10 +140,15 @@ PROBE = textwrap.dedent('''
     """FMI 3 probe written by tests/test_c_host_fmi3.py: imports a package of the venv."""
     from pythonfmu3 import Fmi3Causality, Fmi3Slave, Fmi3Variability, Float64
 
+    from fmu_common.pythonfmu_workarounds import pin_interpreter_state
+
 
     class VenvProbe(Fmi3Slave):
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
+            # pythonfmu3 frees its interpreter state twice at a C host's exit, a crash that
+            # depends on the heap's layout: pinned as in every FMU of the project
+            pin_interpreter_state(self.resources, instances_share_it=True)
             import fmpy  # installed in the venv only, not in the base interpreter
             self.found, self.time = 1.0, 0.0
             self.register_variable(Float64("time", causality=Fmi3Causality.independent,
@@ -165,7 +170,8 @@ def test_fmi3_binary_finds_the_venv_through_pythonpath_not_path(host, tmp_path):
     script = tmp_path / "venv_probe.py"
     script.write_text(PROBE)
     with contextlib.redirect_stdout(io.StringIO()):
-        fmu = Unzipped(Path(FmuBuilder.build_FMU(script, dest=tmp_path)), tmp_path)
+        fmu = Unzipped(Path(FmuBuilder.build_FMU(script, dest=tmp_path,
+                                                 project_files=[ROOT / "fmu_common"])), tmp_path)
     proc, out = run_host(host, [fmu], outs=[(0, "found")], stop=0.001)
     assert proc.returncode == 0 and out[(0, "found")] == 1.0, explain(proc)
     proc, _ = run_host(host, [fmu], stop=0.001, env=host_env(pythonpath=False))
