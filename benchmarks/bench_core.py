@@ -27,6 +27,9 @@ disturbs):
 (c)  the same FMUs in libcosim (wall time: its worker threads), in a child of its own: after
      its first execution libcosim leaves a thread that keeps one core busy for the life of the
      process, which would slow down and inflate everything timed after it in that process;
+     and (c_e), interleaved with it, two empty pythonfmu FMUs in a loop in libcosim: what
+     libcosim costs with pythonfmu FMUs that do nothing (its step, its worker threads taking
+     turns at the one interpreter lock of the process);
 (limit) the same closed loop written for speed alone in C (``limit_loop.c``, built here with
      the flags of the compiled core; ``limit.py``), on the parameters of the FMUs' own modules,
      held to the product's trajectory (it prints the largest difference and whether the bits
@@ -37,7 +40,8 @@ into a temporary folder, built there by that revision's own builder with its com
 timed in the same children and sweeps, so that "how much faster than REV" comes from one run.
 
 The children of the cores alternate for ``--rounds`` rounds. The sweep's samples per second
-on one Dask worker (``agc-cosim sweep``'s loop) are measured for every core after that.
+on one Dask worker (``agc-cosim sweep``'s loop) are measured for every core after that; the
+baseline's with its own sweep code too (its engine, its master), in a child in its tree.
 
 Ratios: m_compiled / limit (the model against machine code; b' / limit too), a_compiled / e (the FMU loop
 against two empty pythonfmu FMUs), the sweep's rate and libcosim's speed against ``REV``'s;
@@ -207,19 +211,42 @@ def _slave_class(unzipdir):
 
 
 def cosim_child(fmu_dir: Path, repeats: int) -> dict:
-    """Time (c), libcosim on the FMUs in ``fmu_dir`` (wall time); the median."""
+    """Time (c), libcosim on the FMUs in ``fmu_dir``, and (c_e), libcosim on two empty
+    pythonfmu FMUs wired in a loop (wall time), interleaved; the medians."""
+    import bench_layers
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
     from loops import CosimLoop
 
-    cosim = CosimLoop(fmu_dir)
-    cosim.load()
-    cosim.run()  # warm-up
-    times = []
-    for _ in range(repeats):
+    empty = str(bench_layers.build_empty(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))[
+        "BenchEmptyRaw"])
+    vr = {v.name: v.valueReference for v in read_model_description(empty).modelVariables}
+
+    class EmptyLoop:
+        def load(self):
+            self.execution = CosimExecution.from_step_size(step_size=1_000_000)  # ns
+            e1, e2 = (self.execution.add_local_slave(CosimLocalSlave(empty, name))
+                      for name in ("e1", "e2"))
+            self.execution.connect_real_variables(e1, vr["y"], e2, vr["u"])
+            self.execution.connect_real_variables(e2, vr["y"], e1, vr["u"])
+
+        def run(self):
+            if not self.execution.step(round(T / 1e-3)):
+                raise RuntimeError("libcosim step failed")
+
+    loops = {"c": CosimLoop(fmu_dir), "c_e": EmptyLoop()}
+    for cosim in loops.values():  # warm-up
         cosim.load()
-        start = time.perf_counter()
         cosim.run()
-        times.append(time.perf_counter() - start)
-    return {"median": {"c": statistics.median(times)}}
+    times = {name: [] for name in loops}
+    for _ in range(repeats):
+        for name, cosim in loops.items():
+            cosim.load()
+            start = time.perf_counter()
+            cosim.run()
+            times[name].append(time.perf_counter() - start)
+    return {"median": {name: statistics.median(t) for name, t in times.items()}}
 
 
 # ---- in the parent ----------------------------------------------------------------------------
@@ -283,21 +310,53 @@ def run_child(folder: Path, repeats: int, part: str = "--child", limit_library=N
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int) -> dict:
+#: run in the baseline's tree by this interpreter: that revision's sweep (its master, its
+#: engine, its loop task) on that revision's FMUs, as a user of that revision ran it
+BASELINE_SWEEP = """
+import json, sys
+from pathlib import Path
+tree, folder, samples, repeats = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+sys.path[:0] = [str(tree), str(tree / "benchmarks")]
+from loops import sweep_rate
+from orchestrator.studies import sampling, sweep
+job, blobs = sweep.make_job("step-up", "adaptive", folder)
+ranges = sampling.default_ranges(sampling.nominal_values(*(folder / n for n in job.fmu_names)))
+draws = sampling.draw(ranges, samples, "lhs", seed=0)
+print(json.dumps(sweep_rate(1, job, blobs, draws, repeats)))
+"""
+
+
+def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int,
+                baseline_tree: Path | None = None) -> dict:
     """``{core: {"rate": samples/s, "sample_s": s, "physics": [files]}}``: one Dask worker, the
-    clusters of the cores alternating for ``rounds`` rounds; medians over the rounds."""
+    clusters of the cores alternating for ``rounds`` rounds; medians over the rounds. The
+    baseline ("today", in ``baseline_tree``) runs its own sweep code in a child process, so that
+    its rate is the whole of what that revision did, engine and FMUs."""
     from loops import sweep_rate
     from orchestrator.studies import sampling, sweep
 
     jobs = {}
     for core, folder in folders.items():
+        if core == "today":
+            continue
         job, blobs = sweep.make_job("step-up", "adaptive", folder)
         ranges = sampling.default_ranges(sampling.nominal_values(
             *(folder / n for n in job.fmu_names)))
         jobs[core] = job, blobs, sampling.draw(ranges, samples, "lhs", seed=0)
     runs = {core: [] for core in folders}
     for _ in range(rounds):
-        for core, (job, blobs, draws) in jobs.items():
+        for core in folders:
+            if core == "today":
+                proc = subprocess.run([sys.executable, "-c", BASELINE_SWEEP, str(baseline_tree),
+                                       str(folders[core]), str(samples), str(repeats)],
+                                      cwd=str(baseline_tree), capture_output=True, text=True,
+                                      timeout=1800)
+                if proc.returncode:
+                    raise SystemExit(f"bench_core: the baseline's sweep failed:\n"
+                                     f"{proc.stderr[-3000:]}")
+                runs[core].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+                continue
+            job, blobs, draws = jobs[core]
             runs[core].append(sweep_rate(1, job, blobs, draws, repeats))
     return {core: {"rate": statistics.median(r["rate"] for r in rs),
                    "sample_s": statistics.median(r["sample_s"] for r in rs),
@@ -392,7 +451,8 @@ def main():
                        ("g_step", "(g_step) the same, step instead of do_step"),
                        ("e", "(e) master on two empty pythonfmu FMUs"),
                        ("e_py", "(e_py) the same, the master's Python loop"),
-                       ("c", "(c) libcosim on the FMUs (wall)")):
+                       ("c", "(c) libcosim on the FMUs (wall)"),
+                       ("c_e", "(c_e) libcosim on two empty pythonfmu FMUs")):
         print(f"{label:44s}" + "".join(f" {ms(m[c][key]):9.1f}" for c in cores)
               + (f" {ms(limits[key]):9.2f}" if key in limits else f" {'-':>9s}"))
     diffs = [r["limit_diff"] for rs in runs.values() for r in rs]
@@ -421,8 +481,14 @@ def main():
           + (f", {args.baseline}: {ratio['today']['a/e']:.2f}" if "today" in runs else "") + ")")
     if "today" in runs:
         speed = m["today"]["c"] / m["compiled"]["c"]
+        floor = m["compiled"]["c_e"]
         print(f"libcosim {args.baseline} / compiled = {speed:.2f}   (target >= 1.5: "
-              f"{verdict(speed >= 1.5)}); the FMU loop a_{args.baseline} / a_compiled = "
+              f"{verdict(speed >= 1.5)}); libcosim's own floor, two empty pythonfmu FMUs: "
+              f"c_e = {ms(floor):.1f} ms per simulated s, so c_{args.baseline} / c_e = "
+              f"{m['today']['c'] / floor:.2f} and c_compiled / c_e = "
+              f"{m['compiled']['c'] / floor:.2f} (1.5 times faster than {args.baseline} is "
+              f"{ms(m['today']['c'] / 1.5):.1f}, {m['today']['c'] / 1.5 / floor:.2f} c_e)")
+        print(f"the FMU loop a_{args.baseline} / a_compiled = "
               f"{m['today']['a'] / m['compiled']['a']:.2f}, b'_{args.baseline} / b'_compiled = "
               f"{m['today']['b_core'] / m['compiled']['b_core']:.2f}")
     print(f"a_compiled / b = {rc['a/b']:.2f}   (pure core: a/b = {rp['a/b']:.2f})")
@@ -440,9 +506,11 @@ def main():
           "to the last bit: "
           f"{all(r['a_equals_b_core'] for r in runs['compiled'])}")
     if not args.no_sweep:
-        rates = sweep_rates(folders, args.samples, 3, args.rounds)
+        rates = sweep_rates(folders, args.samples, 3, args.rounds,
+                            out / f"tree-{args.baseline}" if args.baseline else None)
         print(f"\nsweep, 1 Dask worker, {args.samples} samples of 3 s (model-error draws), "
-              f"median of 3 in each of {args.rounds} clusters per core, alternating:")
+              f"median of 3 in each of {args.rounds} clusters per core, alternating"
+              + (f"; {args.baseline} on its own sweep code" if args.baseline else "") + ":")
         for core, r in rates.items():
             print(f"  {header[core]:9s} {r['rate']:6.2f} samples/s ({r['sample_s']:.3f} s a "
                   f"sample in its worker; fmu_plant.physics from "

@@ -23,6 +23,10 @@ the version, and imports neither binding (pythonfmu, pythonfmu3):
   can crash): each callback logs the error and returns what means "not OK";
 * every variable, the time and the mode in the FMU state, so a restore is exact.
 
+The three calls a master makes at every step (``doStep``, ``fmi2GetReal``, ``fmi2SetReal``) and
+the state they read are :mod:`fmu_common.calls`, compiled functions bound as this class's
+methods; the state's names here (``_mode``, ``_time``, ``_carry``, ...) are properties over it.
+
 An FMI version is a thin adapter on top (:mod:`fmu_common.slave` for FMI 2,
 :mod:`fmu_common.fmi3` for FMI 3): it derives from this class and from its binding's slave class,
 turns a ``Var`` row into the binding's variable (:meth:`_make_variable`), names the calls in
@@ -40,21 +44,19 @@ import traceback
 import types
 from typing import NamedTuple, Optional
 
+from fmu_common.calls import MIN_STEP, MODES, STEP, CallState, do_step, get_real, set_real
 from fmu_common.model_core import describe as describe_core
 from fmu_common.variables import domain_error
 
 _INF = math.inf
-#: the fast inputs after Terminate: none (every set goes to the checks, which refuse it)
-_NO_INPUTS: dict = {}
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
-#: The shortest communication step a model takes [s]. A shorter one only moves the FMU's clock
-#: and is added to the next step (``SlaveCore.do_step``): 1e-9 s is six orders of magnitude
-#: below the 1 ms the models are made for and three below the plant's fastest motion (the
-#: bristles relax in microseconds), so no output changes by more than rounding, and no law sees
-#: a sample interval so short that its arithmetic (a difference quotient, a mean flow over the
-#: step) would be mostly rounding error.
-MIN_STEP = 1e-9
+#: MIN_STEP (fmu_common.calls): the shortest communication step a model takes [s]. A shorter
+#: one only moves the FMU's clock and is added to the next step (``SlaveCore.do_step``): 1e-9 s
+#: is six orders of magnitude below the 1 ms the models are made for and three below the
+#: plant's fastest motion (the bristles relax in microseconds), so no output changes by more
+#: than rounding, and no law sees a sample interval so short that its arithmetic (a difference
+#: quotient, a mean flow over the step) would be mostly rounding error.
 
 
 #: resources folder -> what describe_core said at the FMU's first instance in this process: a
@@ -98,16 +100,16 @@ class SlaveCore:
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)  # the binding's slave class
-        #: a warning from __init__, told at the first call: the binaries deliver messages queued
-        #: in __init__ only at the next call (pythonfmu 0.7.0 crashes freeing one still queued)
+        #: what the per-step calls read, as C fields (fmu_common.calls); the names below
+        #: (_mode, _time, ...) are properties over it
+        self._calls = CallState(self.__dict__, [], [])
         self._startup_warning = ""
-        #: which model core this FMU runs (compiled or Python), logged at the first call too
         self._startup_info = _core_info(getattr(self, "resources", None))
         self._mode = "instantiated"
-        self._time = 0.0            # None: not told (FMI 3), the first doStep sets it
-        self._carry = 0.0           # steps below MIN_STEP not yet taken by the model (s)
-        self._failure = ""          # once set, every doStep is refused with this message
-        self._pending = ""          # a refused input: the next doStep is refused once
+        self._time = 0.0
+        self._carry = 0.0
+        self._failure = ""
+        self._pending = ""
         self._by_name = {}          # name -> (Var, binding variable)
         self._kind_by_name = {}
         for kind, specs in zip(KINDS, (self.PARAMETERS, self.INPUTS, self.OUTPUTS, self.LOCALS)):
@@ -120,14 +122,15 @@ class SlaveCore:
                 self.register_variable(var)
                 self._by_name[spec.name] = (spec, var)
                 self._kind_by_name[spec.name] = kind
-        # Hot paths of get/set: names by value reference, and the inputs with their bounds
-        # (finite, so that a comparison refuses inf as well as NaN; both signs stored, so that
-        # a set compares without negating a float).
+        # Hot paths of get/set: names by value reference, and the inputs with their bounds by
+        # value reference (finite, so that a comparison refuses inf as well as NaN; both signs
+        # stored, so that a set compares without negating a float).
         self._names_by_vr = [var.name for var in self.vars.values()]
-        self._fast_inputs = {}
+        inputs = [None] * len(self._names_by_vr)
         for s in self.INPUTS:
             limit = min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max)
-            self._fast_inputs[self._by_name[s.name][1].value_reference] = (s.name, -limit, limit)
+            inputs[self._by_name[s.name][1].value_reference] = (s.name, -limit, limit)
+        self._calls.names, self._calls.inputs = self._names_by_vr, inputs
         # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
         # read from the instance dict in one C-level call for the rollback snapshot and the
         # finiteness check (every variable is a plain instance attribute: checked above).
@@ -176,6 +179,76 @@ class SlaveCore:
         the binding does not pass it: pythonfmu3's fmi3EnterInitializationMode)."""
         return self._time if self._time is not None else 0.0
 
+    # ---- the core's state, over the fields the per-step calls read (fmu_common.calls) -------
+    @property
+    def _mode(self) -> str:
+        """instantiated, initialization, step or terminated"""
+        return MODES[self._calls.mode]
+
+    @_mode.setter
+    def _mode(self, value: str) -> None:
+        self._calls.mode = MODES.index(value)
+        self._update_ready()
+
+    @property
+    def _time(self):
+        """The end of the last step (None: not told, FMI 3: the first doStep sets it)."""
+        calls = self._calls
+        return calls.time if calls.time_known else None
+
+    @_time.setter
+    def _time(self, value) -> None:
+        calls = self._calls
+        calls.time_known = value is not None
+        calls.time = 0.0 if value is None else value
+
+    @property
+    def _carry(self) -> float:
+        """Steps below MIN_STEP not yet taken by the model (s)."""
+        return self._calls.carry
+
+    @_carry.setter
+    def _carry(self, value: float) -> None:
+        self._calls.carry = value
+
+    @property
+    def _checks_own_results(self) -> bool:
+        """True (set by the model's ``initialize``) when its step checks its own results
+        (:meth:`step`)."""
+        return self._calls.checks
+
+    @_checks_own_results.setter
+    def _checks_own_results(self, value: bool) -> None:
+        self._calls.checks = bool(value)
+
+    def _message(name):  # noqa: N805 - a property factory of the class body
+        def get(self):
+            return self.__dict__.get(name, "")
+
+        def set_(self, value):
+            self.__dict__[name] = value
+            self._update_ready()
+
+        return property(get, set_)
+
+    #: once set, every doStep is refused with this message
+    _failure = _message("_failure_message")
+    #: a refused input: the next doStep is refused once
+    _pending = _message("_pending_message")
+    #: a warning from __init__, told at the first call: the binaries deliver messages queued in
+    #: __init__ only at the next call (pythonfmu 0.7.0 crashes freeing one still queued)
+    _startup_warning = _message("_startup_warning_message")
+    #: which model core this FMU runs (compiled or Python), logged at the first call too
+    _startup_info = _message("_startup_info_message")
+    del _message
+
+    def _update_ready(self) -> None:
+        """Whether doStep may skip its guards: in step mode with nothing to tell or refuse."""
+        d, calls = self.__dict__, self._calls
+        calls.ready = calls.mode == STEP and not (
+            d.get("_failure_message") or d.get("_pending_message")
+            or d.get("_startup_warning_message") or d.get("_startup_info_message"))
+
     # ---- what an adapter implements ---------------------------------------------------
     def _make_variable(self, spec, kind: str):
         """The binding's variable object for the ``Var`` row ``spec`` of group ``kind``."""
@@ -202,7 +275,15 @@ class SlaveCore:
 
     def step(self, current_time: float, step_size: float) -> str | None:
         """Advance the model from ``current_time`` by ``step_size`` (inputs held); or return why
-        it cannot (a message), and the step is refused with the state kept."""
+        it cannot (a message), and the step is refused with the state kept.
+
+        By default the core keeps the outputs and locals as the last step left them, checks
+        every one after the step and rolls a non-finite result back (:meth:`do_step`). A model
+        whose step is all-or-nothing sets ``self._checks_own_results = True`` in
+        :meth:`initialize`: its step computes everything before it writes anything, writes only
+        when every value it sets is finite (else it returns which one was not: ``"produced v =
+        nan"``), and leaves its variables as they were when it raises; the core then skips its
+        snapshot and check, which read every dynamic variable at every step."""
         raise NotImplementedError
 
     def after_restore(self) -> None:
@@ -266,70 +347,40 @@ class SlaveCore:
         except Exception:
             self.log_error(f"{self.CALLS['Terminate']} failed:\n" + traceback.format_exc())
 
-    def do_step(self, current_time, step_size):
-        # the hot path of every FMU: one method (no inner call), comparisons instead of calls
+    #: doStep (fmu_common.calls.do_step): the hot path of every FMU, a compiled function
+    #: bound as this method
+    do_step = do_step
+
+    def _checked_step(self, current_time, step_size, carried):
+        """The step of a model that does not check its own results: the dynamic variables as
+        the last step left them are the snapshot, every one is checked after the step, and a
+        result that is not finite is rolled back (called by ``calls.advance``)."""
+        saved = self._saved
+        if saved is None:
+            saved = self._dynamic_of(self.__dict__)
+        self._saved = None  # until this step has ended, one way or the other
         try:
-            if self._mode != "step" or self._startup_info or self._startup_warning:
-                if not self._guard("DoStep", ("step",)):
-                    return False
-            if self._failure:
-                self.log_error(f"doStep refused: {self._failure}")
-                return False
-            if self._pending:
-                message, self._pending = self._pending, ""
-                self.log_error(f"doStep at t = {current_time!r} refused: {message}")
-                return False
-            # a positive finite number (NaN fails every comparison)
-            if not (isinstance(step_size, (int, float)) and 0.0 < step_size < _INF):
-                self.log_error(f"communicationStepSize = {step_size!r} must be a positive "
-                               "finite number; step refused")
-                return False
-            # Hosts round times (libcosim to nanoseconds): compare with a tolerance.
-            tolerance = 1e-9 + 1e-6 * step_size
-            if not -_INF < current_time < _INF or (
-                    self._time is not None and abs(current_time - self._time) > tolerance):
-                self.log_error(f"currentCommunicationPoint = {current_time!r} but the last step "
-                               f"ended at t = {self._time!r}; step refused (use "
-                               f"{self.CALLS['SetFMUstate or Reset']} to go back)")
-                return False
-            # A step far below anything a model here resolves (a host's rounding remainder:
-            # OMSimulator's time + h sums end a 3 s run with a step of 2.2e-13 s) is no step
-            # of the model: the clock moves, every variable holds, and the interval is added
-            # to the next step, which starts where the model's last step ended.
-            carried = self._carry
-            if step_size + carried < MIN_STEP:
-                self._carry = carried + step_size
-                self._time = current_time + step_size
-                return True
-            saved = self._saved
-            if saved is None:
-                saved = self._dynamic_of(self.__dict__)
-            self._saved = None  # until this step has ended, one way or the other
-            try:
-                refusal = self.step(current_time - carried, step_size + carried)
-            except Exception:
-                self._restore_dynamic(saved)
-                raise
-            if refusal:  # the model could not take this step (its reason): keep the state
-                self._restore_dynamic(saved)
-                self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
-                return False
-            after = self._dynamic_of(self.__dict__)
-            if not -_INF < sum(after) < _INF:  # a NaN or inf anywhere: the sum is not finite
-                bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
-                if bad:
-                    self._restore_dynamic(saved)
-                    name, value = bad[0]
-                    self.log_error(f"doStep at t = {current_time!r} produced {name} = "
-                                   f"{value!r}; step rolled back and refused")
-                    return False
-            self._saved = after
-            self._time = current_time + step_size
-            self._carry = 0.0
-            return True
+            refusal = self.step(current_time - carried, step_size + carried)
         except Exception:
-            self.log_error(f"doStep at t = {current_time!r} failed:\n" + traceback.format_exc())
+            self._restore_dynamic(saved)
+            raise
+        if refusal:  # the model could not take this step (its reason): keep the state
+            self._restore_dynamic(saved)
+            self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
             return False
+        after = self._dynamic_of(self.__dict__)
+        if not -_INF < sum(after) < _INF:  # a NaN or inf anywhere: the sum is not finite
+            bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
+            if bad:
+                self._restore_dynamic(saved)
+                name, value = bad[0]
+                self.log_error(f"doStep at t = {current_time!r} produced {name} = "
+                               f"{value!r}; step rolled back and refused")
+                return False
+        self._saved = after
+        calls = self._calls
+        calls.time, calls.time_known, calls.carry = current_time + step_size, True, 0.0
+        return True
 
     def _restore_dynamic(self, saved):
         """Put the dynamic variables back to ``saved``, which is again the next snapshot."""
@@ -337,19 +388,8 @@ class SlaveCore:
         self._saved = saved
 
     # ---- variable access ------------------------------------------------------------------
-    def get_real(self, vrs):
-        try:
-            if self._mode == "initialization":
-                self._initial_outputs()
-            names, values = self._names_by_vr, self.__dict__
-            try:
-                return [values[names[vr]] for vr in vrs]
-            except KeyError:  # a variable that is not an instance attribute (FMI 3's time)
-                return [getattr(self, names[vr]) for vr in vrs]
-        except Exception:
-            self.log_error(f"{self.CALLS['GetReal']} of {list(vrs)!r} failed:\n"
-                           + traceback.format_exc())
-            return [math.nan] * len(vrs)
+    #: fmi2GetReal (fmu_common.calls.get_real)
+    get_real = get_real
 
     def _initial_outputs(self) -> None:
         """Outputs read in initialization mode follow the current parameters and inputs.
@@ -378,23 +418,9 @@ class SlaveCore:
         for spec in self.OUTPUTS:
             setattr(self, spec.name, math.nan)
 
-    def set_real(self, vrs, values):
-        try:
-            # an input within its limits: stored at once; anything else is checked in _set_one
-            # (per call: the instance dict and the lookup bound once; per value: one lookup,
-            # two comparisons, one store)
-            fast = (self._fast_inputs if self._mode != "terminated" else _NO_INPUTS).get
-            variables = self.__dict__
-            for vr, value in zip(vrs, values):
-                entry = fast(vr)
-                if entry is not None:
-                    name, low, high = entry
-                    if low <= value <= high:
-                        variables[name] = value
-                        continue
-                self._set_one(self._names_by_vr[vr], value)
-        except Exception:
-            self.log_error(f"{self.CALLS['SetReal']} failed:\n" + traceback.format_exc())
+    #: fmi2SetReal (fmu_common.calls.set_real): an input within its limits is stored at once;
+    #: anything else is checked in _set_one
+    set_real = set_real
 
     def _set_one(self, name, value):
         spec, _ = self._by_name[name]

@@ -13,7 +13,8 @@ import math
 #: Python one returns (it raises on overflow or a domain error where C returns inf or NaN:
 #: callers only pass arguments for which neither happens).
 C_MATH = {"c_exp": math.exp, "c_expm1": math.expm1, "c_log": math.log, "c_sqrt": math.sqrt,
-          "c_tanh": math.tanh, "c_sin": math.sin}
+          "c_tanh": math.tanh, "c_sin": math.sin, "c_isfinite": math.isfinite,
+          "c_copysign": math.copysign}
 
 
 def bind_c_math(namespace: dict) -> None:

@@ -303,7 +303,7 @@ def reset(s, p, x_ref, x, xdot, p_L) -> None:
     s.e = x - s.x_d
 
 
-def update(s, p, x_ref, x, xdot, p_L, dt) -> None:
+def update(s, p, x_ref, x, xdot, p_L, dt):
     """One sample at ``t``: command ``s.v`` from the inputs at ``t``, then every state to ``t+dt``.
 
     Parameters
@@ -318,11 +318,25 @@ def update(s, p, x_ref, x, xdot, p_L, dt) -> None:
         the default path).
     dt : float
         Step length [s].
+
+    Returns
+    -------
+    str or None
+        The default path's refusal of a sample with a result that is not finite (nothing of it
+        written: :func:`checks_own_results`), else None.
     """
     if p["state_feedback"]:
         full_state.update(s, p, x_ref, x, xdot, p_L, dt)
-        return
-    reference_model.sample_update(s, p, x_ref, x, p_L, dt)   # steps 1-7, on plain numbers
+        return None
+    return reference_model.sample_update(s, p, x_ref, x, p_L, dt)   # steps 1-7, plain numbers
+
+
+def checks_own_results(p) -> bool:
+    """Whether :func:`update` is all or nothing with the parameters ``p`` (``SlaveCore.step``):
+    the default path is (it writes nothing of a sample with a result that is not finite and
+    returns which one was not); the full-state path writes as it goes, and the FMU's core
+    checks and rolls back after it."""
+    return not p["state_feedback"]
 
 
 def _restart_window(s, p, x, p_L):

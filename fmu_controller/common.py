@@ -96,3 +96,11 @@ def coefficient_errors(p) -> list[str]:
     if not abs(alpha3) < float("inf"):
         errors.append(f"the nominal plant parameters give alpha3 = {alpha3!r}, not finite")
     return errors
+
+
+def slave_step(slave, current_time, step_size):
+    """A controller FMU's step (bound as ``ControllerSlave.step``): its law's ``update`` on
+    the slave, its parameters and its inputs; the law's refusal, if any. A compiled function,
+    where a method of the slave module would run as Python."""
+    return slave.LAW.update(slave, slave.params, slave.x_ref, slave.x, slave.xdot, slave.p_L,
+                            step_size)

@@ -10,10 +10,13 @@ A controller FMU script only names its law::
 
 The law module (``pid``, ``backstepping``, ``adaptive``) provides ``PARAMETERS``, ``STATES``,
 ``OUTPUTS``, ``GAIN_SETS``, optionally ``EXTRA_INPUTS`` (inputs beyond the contract's four,
-read from the slave by the law) and their ``EXTRA_INPUT_LIMITS``, ``validate(p)``, ``reset(s, p, x_ref, x, xdot, p_L)`` and
-``update(s, p, x_ref, x, xdot, p_L, dt)``; its states and outputs live as attributes of the slave
-itself, registered as FMI locals and outputs, so ``getFMUstate`` captures every one of them and
-a non-finite result is rolled back by :class:`GuardedSlave` (the last good ``v`` stays).
+read from the slave by the law) and their ``EXTRA_INPUT_LIMITS``, ``validate(p)``,
+``reset(s, p, x_ref, x, xdot, p_L)`` and ``update(s, p, x_ref, x, xdot, p_L, dt)``; its
+states and outputs live as attributes of the slave itself, registered as FMI locals and
+outputs, so ``getFMUstate`` captures every one of them and a non-finite result is refused with
+the last good ``v`` kept: rolled back by :class:`GuardedSlave`, or, for a law whose
+``checks_own_results(p)`` is true, never written (its ``update`` is all or nothing and returns
+why it refused: :meth:`fmu_common.core.SlaveCore.step`).
 
 The ports are those of INTERFACE.md (:mod:`fmu_controller.common`); outputs change in
 ``doStep`` only (no direct feedthrough). The variable lists are built from ``LAW`` when the slave
@@ -54,6 +57,11 @@ class ControllerSlave(GuardedSlave):
     def initialize(self) -> None:
         self.params = self._law_parameters()
         self.LAW.reset(self, self.params, self.x_ref, self.x, self.xdot, self.p_L)
+        # a law whose update is all or nothing says so (SlaveCore.step); the others, and a
+        # subclass's own step, are checked by the core
+        checks = getattr(self.LAW, "checks_own_results", None)
+        self._checks_own_results = bool(type(self).step is ControllerSlave.step and checks
+                                        and checks(self.params))
 
     def after_restore(self) -> None:
         self.params = self._law_parameters()
@@ -62,5 +70,5 @@ class ControllerSlave(GuardedSlave):
         """The law's parameter mapping: in its own form (``LAW.Parameters``) where it has one."""
         return getattr(self.LAW, "Parameters", dict)(self.parameter_values())
 
-    def step(self, current_time, step_size):
-        self.LAW.update(self, self.params, self.x_ref, self.x, self.xdot, self.p_L, step_size)
+    #: the law's update on this slave (a compiled function bound as the method)
+    step = common.slave_step

@@ -7,6 +7,7 @@
 # Python with a warning from `agc-cosim build` (orchestrator/build/compile_core.py).
 import cython
 from libc.math cimport exp as c_exp, expm1 as c_expm1, log as c_log, tanh as c_tanh
+from libc.math cimport isfinite as c_isfinite, copysign as c_copysign
 
 cdef class Sample:
     cdef public double r0, r1, r2, r3, v, v_last, x_last, p_L_last, dt_last, v_i, z_hat, u_ff
@@ -66,8 +67,16 @@ cdef void _learn(Sample S, Parameters P, s, double x, double p_L, double dt)
 @cython.locals(P=Parameters, S=Sample, st=dict, F_load=cython.double, r0=cython.double,
                r1=cython.double, r2=cython.double, r3=cython.double, u_ff=cython.double,
                eps=cython.double, u_d=cython.double, phi_r=cython.double, v=cython.double,
-               v_max=cython.double, F_meas=cython.double)
+               v_max=cython.double, F_meas=cython.double, theta1=cython.double,
+               theta2=cython.double, theta3=cython.double, theta4=cython.double,
+               dt_last=cython.double, F_load_f=cython.double, u_delivered=cython.double,
+               win_volume=cython.double, win_branch=cython.double)
 cpdef sample_update(s, p, double x_ref, double x, double p_L, double dt)
+
+@cython.locals(total=cython.double)
+cdef bint _finite(Sample S) except -1
+cdef _not_finite(Sample S)
+cdef bint _same(double a, double b)
 
 cdef void _load(Sample S, dict st)
 cdef void _store(Sample S, dict st)

@@ -240,6 +240,11 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     S = P.sample
     st = vars(s)
     _load(S, st)
+    # the estimates as they were: _learn's update writes them to s (learn_dead_zone); they and
+    # the other variables that change once a window or less are stored only when they change
+    theta1, theta2, theta3, theta4 = S.theta1, S.theta2, S.theta3, S.theta4
+    dt_last, F_load_f, u_delivered = S.dt_last, S.F_load_f, S.u_delivered
+    win_volume, win_branch = S.win_volume, S.win_branch
     if S.dt_last > 0.0:
         _learn(S, P, s, x, p_L, S.dt_last)
     F_load = st.get("F_load", 0.0)   # the extra inputs: absent in a bare container
@@ -270,7 +275,56 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     S.r1 = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
     S.r2 = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
     S.r3 = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
+    if not _finite(S):  # all or nothing (SlaveCore.step): nothing of this sample is kept
+        st["theta1_hat"], st["theta2_hat"] = theta1, theta2
+        st["theta3_hat"], st["theta4_hat"] = theta3, theta4
+        return _not_finite(S)
     _store(S, st)
+    # (theta*_hat: _learn's update has already written any change to s)
+    if not _same(S.dt_last, dt_last):
+        st["dt_last"] = S.dt_last
+    if not _same(S.F_load_f, F_load_f):
+        st["F_load_f"] = S.F_load_f
+    if not _same(S.u_delivered, u_delivered):
+        st["u_delivered"] = S.u_delivered
+    if not _same(S.win_volume, win_volume):
+        st["win_volume"] = S.win_volume
+    if not _same(S.win_branch, win_branch):
+        st["win_branch"] = S.win_branch
+    return None
+
+
+def _same(a, b):
+    """``a`` and ``b`` (finite) are the same double: equal, and zeros of the same sign."""
+    return a == b and c_copysign(1.0, a) == c_copysign(1.0, b)
+
+
+def _finite(S):
+    """Whether every variable of the sample ``S`` is finite."""
+    total = (S.r0 + S.r1 + S.r2 + S.r3 + S.v + S.v_last + S.x_last + S.p_L_last + S.dt_last
+             + S.v_i + S.z_hat + S.u_ff + S.e + S.F_load_f + S.F_load_hat + S.theta1 + S.theta2
+             + S.theta3 + S.theta4 + S.u_delivered + S.win_count + S.win_volume + S.win_leak
+             + S.win_v_sum + S.win_branch + S.win_span)
+    if c_isfinite(total):
+        return True
+    return _not_finite(S) is None   # finite values whose sum overflows
+
+
+def _not_finite(S):
+    """``"produced v = nan"`` for the first variable of ``S`` that is not finite (the command
+    first), or None."""
+    values = {"v": S.v, "x_d": S.r0, "x_d_dot": S.r1, "x_d_ddot": S.r2, "x_d_dddot": S.r3,
+              "v_last": S.v_last, "x_last": S.x_last, "p_L_last": S.p_L_last,
+              "dt_last": S.dt_last, "v_i": S.v_i, "z_hat": S.z_hat, "u_ff": S.u_ff, "e": S.e,
+              "F_load_f": S.F_load_f, "F_load_hat": S.F_load_hat, "theta1_hat": S.theta1,
+              "theta2_hat": S.theta2, "theta3_hat": S.theta3, "theta4_hat": S.theta4,
+              "u_delivered": S.u_delivered, "win_count": S.win_count,
+              "win_volume": S.win_volume, "win_leak": S.win_leak, "win_v_sum": S.win_v_sum,
+              "win_branch": S.win_branch, "win_span": S.win_span}
+    for name, value in values.items():
+        if not math.isfinite(value):
+            return f"produced {name} = {value!r}"
+    return None
 
 
 def _load(S, st):
@@ -287,13 +341,13 @@ def _load(S, st):
 
 
 def _store(S, st):
-    """The law's variables back into ``st`` (:data:`VARIABLES`)."""
+    """The law's variables that change at (nearly) every sample back into ``st``; the others
+    of :data:`VARIABLES` (the window's volume, branch and delivered command, ``dt_last``,
+    ``F_load_f``; the estimates, which ``_learn`` writes itself) only when they changed
+    (:func:`sample_update`)."""
     st["x_d"], st["x_d_dot"], st["x_d_ddot"], st["x_d_dddot"] = S.r0, S.r1, S.r2, S.r3
     st["v"], st["v_last"], st["x_last"], st["p_L_last"] = S.v, S.v_last, S.x_last, S.p_L_last
-    st["dt_last"], st["v_i"], st["z_hat"], st["u_ff"] = S.dt_last, S.v_i, S.z_hat, S.u_ff
-    st["e"], st["F_load_f"], st["F_load_hat"] = S.e, S.F_load_f, S.F_load_hat
-    st["theta1_hat"], st["theta2_hat"] = S.theta1, S.theta2
-    st["theta3_hat"], st["theta4_hat"] = S.theta3, S.theta4
-    st["u_delivered"], st["win_count"], st["win_volume"] = S.u_delivered, S.win_count, S.win_volume
-    st["win_leak"], st["win_v_sum"] = S.win_leak, S.win_v_sum
-    st["win_branch"], st["win_span"] = S.win_branch, S.win_span
+    st["v_i"], st["z_hat"], st["u_ff"] = S.v_i, S.z_hat, S.u_ff
+    st["e"], st["F_load_hat"] = S.e, S.F_load_hat
+    st["win_count"], st["win_leak"], st["win_v_sum"] = S.win_count, S.win_leak, S.win_v_sum
+    st["win_span"] = S.win_span

@@ -44,20 +44,22 @@ class AgcPlant(Fmi2Slave):
         return physics.validate_parameters(values) or sensors.validate(values)
 
     def initialize(self):
-        self.params = physics.Plant(self.parameter_values())  # its step reads no dict
+        self.after_restore()
         self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
         sensors.reset(self, self.params, self.x, self.xdot, self.p_L)
+        # this class's step (below) is all or nothing (SlaveCore.step); a subclass's own step
+        # is checked by the core
+        self._checks_own_results = type(self).step is AgcPlant.step
 
     def after_restore(self):
-        self.params = physics.Plant(self.parameter_values())
+        values = self.parameter_values()
+        self.params = physics.Plant(values)  # the typed parameters: its step reads no dict
+        self._sensors = sensors.Sensors(values)
 
-    def step(self, current_time, step_size):
-        # the physics' step on this slave's variables; a refusal (beyond the work bound of one
-        # call) leaves them as they were
-        refusal = physics.step(self, step_size, self.params)
-        if refusal is None:
-            sensors.measure(self, self.params, self.x, self.xdot, self.p_L, step_size)
-        return refusal
+    # All or nothing: the physics' results (checked finite) are held in the Plant, the sensors
+    # sample the new state (written only when finite), then the state is written; a refusal at
+    # either leaves every variable as it was. A compiled function bound as the method.
+    step = physics.slave_step
 
     def _publish(self, state):
         # the order of physics.OUTPUT_NAMES

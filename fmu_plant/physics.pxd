@@ -12,12 +12,12 @@
 # same quotients t_left / n_left and the same n_left == 1 tests). tries is bounded by
 # MAX_SUBSTEPS + 1.
 import cython
-from libc.math cimport exp as c_exp, sqrt as c_sqrt
+from libc.math cimport exp as c_exp, sqrt as c_sqrt, isfinite as c_isfinite
 
 cdef class Plant(dict):
     cdef readonly double V_t, A_c, m_c, C_t, beta_e, K_m, D_p, sigma0, sigma1, sigma2, F_c
     cdef readonly double F_s, v_s, stribeck_exponent, m_r, m_l, b_r, b_l, max_substep
-    cdef public double end_x, end_xdot, end_p_L, end_z
+    cdef public double end_x, end_xdot, end_p_L, end_z, end_F_f, end_u, end_q_L
 
 cpdef Plant plant(params)
 
@@ -26,9 +26,13 @@ cpdef Plant plant(params)
                x_load=cython.double)
 cpdef tuple advance(x, u, double dt, params)
 
-@cython.locals(P=Plant, x_c=cython.double, xdot=cython.double, p_L=cython.double,
-               z=cython.double, dz_u=cython.double)
-cpdef step(s, double dt, params)
+@cython.locals(P=Plant, refusal=object)
+cpdef step(s, double dt, params, measure=*)
+cpdef slave_step(s, current_time, double step_size)
+@cython.locals(P=Plant, dz_u=cython.double, total=cython.double, value=cython.double)
+cpdef integrate(s, double dt, params)
+@cython.locals(P=Plant)
+cpdef commit(s, params)
 
 @cython.locals(A_c=cython.double, m_c=cython.double, C_t=cython.double,
                sigma0=cython.double, sigma1=cython.double, sigma2=cython.double,

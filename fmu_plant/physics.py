@@ -61,7 +61,7 @@ import math
 from fmu_common.floats import EXP_ZERO_ABOVE, bind_c_math, exp_neg_power
 from fmu_common.variables import Var, check_parameters, defaults
 
-# c_exp, c_sqrt: C's exp and sqrt in the compiled core (physics.pxd), math's here (same bits)
+# c_exp, c_sqrt, c_isfinite: C's in the compiled core (physics.pxd), math's here (same bits)
 bind_c_math(globals())
 
 #: Plant parameters: name, unit, default, description, physical domain (INTERFACE.md).
@@ -140,6 +140,7 @@ class Plant(dict):
                                                   params["b_l"])
         self.max_substep = params["max_substep"]
         self.end_x = self.end_xdot = self.end_p_L = self.end_z = 0.0
+        self.end_F_f = self.end_u = self.end_q_L = 0.0
 
     # read-only: the attributes are a copy, which a changed entry would leave behind
     def __setitem__(self, key, value):
@@ -402,28 +403,75 @@ def advance(x, u, dt, params):
     return P.end_x, P.end_xdot, P.end_p_L, P.end_z
 
 
-def step(s, dt, params):
+def step(s, dt, params, measure=None):
     """One communication step of the plant held on the attribute container ``s``: its state
     ``x``, ``xdot``, ``p_L``, ``z`` advanced over ``dt`` with its inputs ``v``, ``F_load``,
     ``k_load``, ``x_load`` held (:func:`advance`), then the output map ``F_f``, ``u``, ``q_L``
-    (:func:`output_values`). What the plant FMU runs at every step: on a :class:`Plant` (built
+    (:func:`output_values`): :func:`integrate`, then :func:`commit`. On a :class:`Plant` (built
     once) nothing but the container's attributes is a Python object.
+
+    ``measure``, when given, samples the new state before anything of the plant is written:
+    ``measure(s, x, xdot, p_L, dt)`` (:meth:`fmu_plant.sensors.Sensors.measure`), which
+    returns a refusal or None, like this function. All or nothing: the plant FMU's step.
 
     Returns
     -------
     str or None
-        Why the step was refused (:class:`StepRefused`; ``s`` is then unchanged), or None.
+        Why the step was refused (:class:`StepRefused`, a result that is not finite, or
+        ``measure``'s refusal; ``s`` is then unchanged), or None.
     """
+    P = plant(params)
+    refusal = integrate(s, dt, P)
+    if refusal is None and measure is not None:
+        refusal = measure(s, P.end_x, P.end_xdot, P.end_p_L, dt)
+    if refusal is None:
+        commit(s, P)
+    return refusal
+
+
+def slave_step(s, current_time, step_size):
+    """The plant FMU's step (bound as ``AgcPlant.step``) on its slave ``s``: :func:`step` on
+    its :class:`Plant` ``s.params`` with its sensors' sample (``s._sensors``,
+    :class:`fmu_plant.sensors.Sensors`), all or nothing. A compiled function, where a method
+    of the FMU's script would run as Python."""
+    return step(s, step_size, s.params, s._sensors.measure)
+
+
+#: the plant's results in the order of the FMU's outputs (the first non-finite one is named)
+RESULT_NAMES = ("x", "xdot", "p_L", "F_f", "z", "u", "q_L")
+
+
+def integrate(s, dt, params):
+    """The step of :func:`step` without writing ``s``: the results go to the :class:`Plant`'s
+    ``end_*`` fields (``end_x``, ``end_xdot``, ``end_p_L``, ``end_z``, ``end_F_f``, ``end_u``,
+    ``end_q_L``), and :func:`commit` writes them. What lets the plant FMU compute its sensors
+    on the new state before it writes anything (all or nothing: ``SlaveCore.step``).
+
+    Returns why the step is refused (:class:`StepRefused`, or the first result in the order of
+    :data:`RESULT_NAMES` that is not finite: ``"produced p_L = inf"``), or None."""
     P = plant(params)
     try:
         _integrate(P, s.x, s.xdot, s.p_L, s.z, s.v, s.F_load, s.k_load, s.x_load, dt)
     except StepRefused as refusal:
         return str(refusal)
-    x_c, xdot, p_L, z = P.end_x, P.end_xdot, P.end_p_L, P.end_z
     dz_u = dead_zone(s.v, P.m_r, P.m_l, P.b_r, P.b_l)
-    s.x, s.xdot, s.p_L, s.z = x_c, xdot, p_L, z
-    s.F_f, s.u, s.q_L = _friction(P, xdot, z), dz_u, P.D_p * P.K_m * dz_u
-    return None
+    P.end_F_f, P.end_u, P.end_q_L = _friction(P, P.end_xdot, P.end_z), dz_u, P.D_p * P.K_m * dz_u
+    total = P.end_x + P.end_xdot + P.end_p_L + P.end_F_f + P.end_z + P.end_u + P.end_q_L
+    if c_isfinite(total):  # else a NaN or inf somewhere, or finite values whose sum overflows
+        return None
+    for name, value in zip(RESULT_NAMES, (P.end_x, P.end_xdot, P.end_p_L, P.end_F_f, P.end_z,
+                                          P.end_u, P.end_q_L)):
+        if not c_isfinite(value):
+            return f"produced {name} = {value!r}"
+    return None  # finite values whose sum overflows
+
+
+def commit(s, params):
+    """Write the results of the last :func:`integrate` with the :class:`Plant` ``params`` to
+    the container ``s``."""
+    P = plant(params)
+    s.x, s.xdot, s.p_L, s.z = P.end_x, P.end_xdot, P.end_p_L, P.end_z
+    s.F_f, s.u, s.q_L = P.end_F_f, P.end_u, P.end_q_L
 
 
 def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):

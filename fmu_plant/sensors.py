@@ -147,45 +147,84 @@ def is_ideal(p) -> bool:
     return not (p["x_quantum"] or p["x_noise"] or p["p_L_noise"] or p["p_L_quantum"])
 
 
+class Sensors:
+    """The measurement model of one parameter set: its parameters as attributes (C fields when
+    compiled: ``sensors.pxd``) and :meth:`measure`. Build one per parameter set
+    (``Sensors(params)``: the plant FMU does at initialisation); :func:`measure` builds one
+    itself from a plain mapping."""
+
+    def __init__(self, p):
+        self.x_quantum, self.x_noise = p["x_quantum"], p["x_noise"]
+        self.p_L_noise, self.p_L_quantum = p["p_L_noise"], p["p_L_quantum"]
+        self.delay, self.seed = p["sensor_delay"], p["sensor_seed"]
+        self.ideal = is_ideal(p)
+        self.noisy = bool(self.x_noise or self.p_L_noise)
+
+    def measure(self, s, x, xdot, p_L, dt):
+        """:func:`measure` with these parameters."""
+        if self.ideal:
+            _publish(s, self.delay, x, xdot, p_L)
+            return None
+        take, interval = due(s.sensor_age, dt, MIN_INTERVAL)
+        if not take:
+            s.sensor_age = interval
+            return None
+        x_enc, p_meas = _reading(self, s.sensor_count, x, p_L)
+        if self.x_quantum or self.x_noise:
+            xdot = (x_enc - s.x_enc_last) / interval
+        for name, value in (("x_m", x_enc), ("xdot_m", xdot), ("p_L_m", p_meas)):
+            if not math.isfinite(value):
+                return f"produced {name} = {value!r}"
+        s.sensor_count += 1.0
+        s.sensor_age = 0.0
+        s.x_enc_last = x_enc
+        _publish(s, self.delay, x_enc, xdot, p_meas)
+        return None
+
+
+def sensors_of(p) -> Sensors:
+    """``p`` as :class:`Sensors` (itself when it is one)."""
+    return p if type(p) is Sensors else Sensors(p)
+
+
 def _quantise(y, q):
     return q * math.floor(y / q + 0.5) if q > 0.0 else y
 
 
-def _raw(s, p, x, p_L):
-    """Encoder and transducer readings of one sample (draws the sample's noise)."""
-    if p["x_noise"] or p["p_L_noise"]:
-        n_x, n_p = normal_pair(p["sensor_seed"], s.sensor_count)
-        x, p_L = x + p["x_noise"] * n_x, p_L + p["p_L_noise"] * n_p
-    s.sensor_count += 1.0
-    return _quantise(x, p["x_quantum"]), _quantise(p_L, p["p_L_quantum"])
+def _reading(S, count, x, p_L):
+    """Encoder and transducer readings of sample ``count`` (its noise drawn) with the
+    :class:`Sensors` ``S``: nothing written."""
+    if S.noisy:
+        n_x, n_p = normal_pair(S.seed, count)
+        x, p_L = x + S.x_noise * n_x, p_L + S.p_L_noise * n_p
+    return _quantise(x, S.x_quantum), _quantise(p_L, S.p_L_quantum)
 
 
-def _publish(s, p, raw):
-    """Push ``raw = (x, xdot, p_L)`` into the delay line; outputs the delayed sample."""
-    delay = p["sensor_delay"]
+def _publish(s, delay, x, xdot, p_L):
+    """Push the raw sample ``(x, xdot, p_L)`` into the delay line of ``delay`` samples; outputs
+    the delayed one."""
     if delay == 0.0:
-        s.x_m, s.xdot_m, s.p_L_m = raw
+        s.x_m, s.xdot_m, s.p_L_m = x, xdot, p_L
         return
     out = (s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1) if delay == 1.0 else \
         (s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2)
     s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2 = s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1
-    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = raw
+    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = x, xdot, p_L
     s.x_m, s.xdot_m, s.p_L_m = out
 
 
 def reset(s, p, x, xdot, p_L) -> None:
     """Sample 0 (at initialisation): the delay line filled with it, velocity the true one."""
+    S = sensors_of(p)
     s.sensor_count = 0.0
     s.sensor_age = 0.0
-    if is_ideal(p):
-        raw = (x, xdot, p_L)
-    else:
-        x_enc, p_meas = _raw(s, p, x, p_L)
-        s.x_enc_last = x_enc
-        raw = (x_enc, xdot, p_meas)     # no previous reading: the velocity the plant starts at
-    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = raw
-    s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2 = raw
-    s.x_m, s.xdot_m, s.p_L_m = raw
+    if not S.ideal:
+        x, p_L = _reading(S, 0.0, x, p_L)
+        s.sensor_count = 1.0
+        s.x_enc_last = x        # no previous reading: the velocity the plant starts at
+    s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1 = x, xdot, p_L
+    s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2 = x, xdot, p_L
+    s.x_m, s.xdot_m, s.p_L_m = x, xdot, p_L
 
 
 def due(age: float, dt: float, min_interval: float):
@@ -197,23 +236,15 @@ def due(age: float, dt: float, min_interval: float):
     return age >= min_interval, age
 
 
-def measure(s, p, x, xdot, p_L, dt) -> None:
+def measure(s, p, x, xdot, p_L, dt):
     """The next sample, ``dt`` after the previous communication point: sets ``s.x_m``,
     ``s.xdot_m``, ``s.p_L_m`` (held when it comes sooner than :data:`MIN_INTERVAL` after the
     last sample of non-ideal sensors: module docstring).
 
-    ``s`` holds :data:`STATES` and :data:`OUTPUTS`; ``p`` the values of :data:`PARAMETERS`.
+    ``s`` holds :data:`STATES` and :data:`OUTPUTS`; ``p`` the values of :data:`PARAMETERS` (or
+    a :class:`Sensors` built from them). All or nothing: with finite ``x``, ``xdot``, ``p_L``
+    the ideal sensors copy them; a non-ideal sample is computed before anything is written, and
+    a reading that is not finite (or an exception) leaves ``s`` as it was. Returns why
+    (``"produced x_m = inf"``) or None.
     """
-    if is_ideal(p):
-        _publish(s, p, (x, xdot, p_L))
-        return
-    take, interval = due(s.sensor_age, dt, MIN_INTERVAL)
-    if not take:
-        s.sensor_age = interval
-        return
-    s.sensor_age = 0.0
-    x_enc, p_meas = _raw(s, p, x, p_L)
-    if p["x_quantum"] or p["x_noise"]:
-        xdot = (x_enc - s.x_enc_last) / interval
-    s.x_enc_last = x_enc
-    _publish(s, p, (x_enc, xdot, p_meas))
+    return sensors_of(p).measure(s, x, xdot, p_L, dt)

@@ -101,3 +101,14 @@ def test_the_mill_figures_quoted_are_the_mill_reports():
         quoted = f"| {mode} | {cells[0]} / {cells[1]} | {cells[4]} | {cells[6]} |"
         assert quoted in stand_doc, f"docs/stand.md: expected {quoted!r}"
     assert f"monitor AGC leaves {table['monitor, pid'][0]} um" in " ".join(stand_doc.split())
+
+
+def test_readme_speed_figures_are_those_of_docs_speed():
+    """The README's speed section quotes docs/speed.md's run of benchmarks/bench_core.py: each
+    of its figures is one that page prints (stale when either is updated alone)."""
+    section = README[README.index("## Speed"):README.index("## Where to read on")]
+    speed = (Path(__file__).resolve().parent.parent / "docs" / "speed.md").read_text()
+    figures = re.findall(r"(?<![\w.])\d+\.\d+(?![\w.])", section)
+    assert len(figures) >= 6, figures
+    for figure in figures:
+        assert re.search(rf"(?<![\w.]){re.escape(figure)}(?![\d])", speed), figure

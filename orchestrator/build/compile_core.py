@@ -49,7 +49,7 @@ from pathlib import Path
 #: function has no frame.
 COMPILED_PACKAGES = ("fmu_plant", "fmu_controller", "fmu_common")
 #: packages of which only these modules are compiled
-COMPILED_ONLY = {"fmu_common": ("core.py", "delay.py", "floats.py")}
+COMPILED_ONLY = {"fmu_common": ("calls.py", "core.py", "delay.py", "floats.py")}
 #: Modules of those packages that hold slave classes stay source: the FMI 3.0 build derives each
 #: FMU's version-neutral model from its FMI 2.0 class (fmu_common.core.model_of) by rebinding
 #: the zero-argument ``super()`` of its methods, and a compiled method has no such cell

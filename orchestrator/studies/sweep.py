@@ -114,14 +114,21 @@ def reset_instances(fmus: dict) -> None:
             fmu.close()
 
 
+#: what a loop sample records: the channels its metrics read (:func:`sample_metrics`), beside
+#: the connected outputs the master records anyway; each output recorded is one more value in
+#: every step's ``fmi2GetReal``
+RECORDED = ("plant.x", "controller.x_d", "controller.v")
+
+
 def run_on(fmus: dict, system, scenario, step_size=None, stop_time=None,
-           coupling="gauss-seidel"):
-    """:meth:`Scenario.run` of ``system`` on already instantiated ``fmus`` ({instance: Fmu}).
+           coupling="gauss-seidel", record=None):
+    """:meth:`Scenario.run` of ``system`` on already instantiated ``fmus`` ({instance: Fmu}),
+    recording every output or those of ``record``.
 
     The caller owns the instances and resets them between samples (``System.run(instances=)``).
     """
     return scenario.run(system, instances=fmus, step_size=step_size, stop_time=stop_time,
-                        coupling=coupling, progress=False)
+                        coupling=coupling, progress=False, record=record)
 
 
 def sample_metrics(result, scenario) -> dict:
@@ -149,7 +156,8 @@ def loop_task(index: int, values: dict, job: Job, folder: Path) -> dict:
             sets.setdefault(instance, {})[variable] = value
         system = loop_system(Path(folder), job.controller, sets, job.gains)
         fmus = cached_instances(system)
-        result = run_on(fmus, system, job.scenario, job.step, job.stop_time, job.coupling)
+        result = run_on(fmus, system, job.scenario, job.step, job.stop_time, job.coupling,
+                        record=RECORDED)
         bad = [n for n, col in zip(result.names, result.data.T) if not np.all(np.isfinite(col))]
         if bad:
             raise CosimError(f"non-finite values recorded in {', '.join(bad)}")
@@ -193,8 +201,8 @@ def metric_kinds(job: Job) -> dict:
     from orchestrator.master.results import Result
 
     t = np.linspace(0.0, 1.0, 5)
-    names = ["time", "plant.x", "controller.x_d", "controller.v"]
-    values = sample_metrics(Result(names, np.column_stack([t, t, t, t])), job.scenario)
+    names = ["time", *RECORDED]
+    values = sample_metrics(Result(names, np.column_stack([t] * len(names))), job.scenario)
     return {name: "bool" if isinstance(v, (bool, np.bool_)) else "float"
             for name, v in values.items()}
 

@@ -32,6 +32,12 @@ SECURE = ("tls", "wss")
 #: Dask counts a death against every task the worker held, and gives up on a task after
 #: ``allowed-failures`` such deaths -- for the cost of one round trip between two samples.
 SATURATION = 1.0
+#: the local cluster's workers run without Dask's statistical profiler
+#: (``distributed.worker.profile.enabled``): every 10 ms it takes the interpreter lock to walk
+#: the task thread's stack, which a sample, Python from end to end, gives up each time
+#: (``benchmarks/bench_core.py``'s sweep row measures the rate with it off)
+WORKER_CONFIG = {"distributed.scheduler.worker-saturation": SATURATION,
+                 "distributed.worker.profile.enabled": False}
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,7 @@ def local(workers: int | None, encrypt: bool | None = None):
     options = dict(protocol="tls", security=Security.temporary()) if encrypt else {}
     # no dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port, not
     # on 8787, which the first cluster of the machine takes
-    with dask.config.set({"distributed.scheduler.worker-saturation": SATURATION}):
+    with dask.config.set(WORKER_CONFIG):
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR,
