@@ -219,8 +219,8 @@ def cosim_child(fmu_dir: Path, repeats: int) -> dict:
     from libcosimpy.CosimSlave import CosimLocalSlave
     from loops import CosimLoop
 
-    empty = str(bench_layers.build_empty(Path(tempfile.mkdtemp(prefix="agc-bench-core-")))[
-        "BenchEmptyRaw"])
+    scratch = tempfile.TemporaryDirectory(prefix="agc-bench-core-")  # gone with the child
+    empty = str(bench_layers.build_empty(Path(scratch.name))["BenchEmptyRaw"])
     vr = {v.name: v.valueReference for v in read_model_description(empty).modelVariables}
 
     class EmptyLoop:
@@ -296,6 +296,14 @@ def build_baseline(rev: str, out: Path) -> Path:
     if run.returncode:
         raise SystemExit(f"bench_core: the build of {rev} failed:\n{run.stderr[-3000:]}")
     print(f"today   : {rev}: {run.stdout.strip()}")
+    # its master's compiled stepping loop, as `pip install` builds it (git archive has only the
+    # .pyx), for its own sweep (BASELINE_SWEEP)
+    if (tree / "setup.py").is_file():
+        stepper = subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"],
+                                 cwd=str(tree), capture_output=True, text=True, timeout=900)
+        if stepper.returncode:
+            raise SystemExit(f"bench_core: the stepping loop of {rev} was not built:\n"
+                             f"{stepper.stderr[-3000:]}")
     return folder
 
 
@@ -322,7 +330,8 @@ from orchestrator.studies import sampling, sweep
 job, blobs = sweep.make_job("step-up", "adaptive", folder)
 ranges = sampling.default_ranges(sampling.nominal_values(*(folder / n for n in job.fmu_names)))
 draws = sampling.draw(ranges, samples, "lhs", seed=0)
-print(json.dumps(sweep_rate(1, job, blobs, draws, repeats)))
+from orchestrator.master import stepping
+print(json.dumps(dict(sweep_rate(1, job, blobs, draws, repeats), master_loop=stepping.describe())))
 """
 
 
@@ -333,6 +342,7 @@ def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int,
     baseline ("today", in ``baseline_tree``) runs its own sweep code in a child process, so that
     its rate is the whole of what that revision did, engine and FMUs."""
     from loops import sweep_rate
+    from orchestrator.master import stepping
     from orchestrator.studies import sampling, sweep
 
     jobs = {}
@@ -357,10 +367,12 @@ def sweep_rates(folders: dict, samples: int, repeats: int, rounds: int,
                 runs[core].append(json.loads(proc.stdout.strip().splitlines()[-1]))
                 continue
             job, blobs, draws = jobs[core]
-            runs[core].append(sweep_rate(1, job, blobs, draws, repeats))
+            runs[core].append(dict(sweep_rate(1, job, blobs, draws, repeats),
+                                   master_loop=stepping.describe()))
     return {core: {"rate": statistics.median(r["rate"] for r in rs),
                    "sample_s": statistics.median(r["sample_s"] for r in rs),
-                   "physics": sorted({p for r in rs for p in r["physics"] if p})}
+                   "physics": sorted({p for r in rs for p in r["physics"] if p}),
+                   "master_loop": rs[0]["master_loop"]}
             for core, rs in runs.items()}
 
 
@@ -514,7 +526,8 @@ def main():
         for core, r in rates.items():
             print(f"  {header[core]:9s} {r['rate']:6.2f} samples/s ({r['sample_s']:.3f} s a "
                   f"sample in its worker; fmu_plant.physics from "
-                  f"{[Path(f).name for f in r['physics']]})")
+                  f"{[Path(f).name for f in r['physics']]}; master loop: "
+                  f"{r['master_loop'].split(' (')[0]})")
         c, p = rates["compiled"], rates["pure"]
         print(f"compiled / pure = {c['rate'] / p['rate']:.2f}"
               + (f"; compiled / {args.baseline} = {c['rate'] / rates['today']['rate']:.2f}   "

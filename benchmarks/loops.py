@@ -102,25 +102,33 @@ def direct_run(direct=None, law=None):
 def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
     """(m): the model calls the two FMUs make at every step, on the modules ``physics``,
     ``sensors`` and ``law`` (the FMUs' own in ``bench_core``), in a bare loop: the law's sample
-    (``ControllerSlave.step``), the command passed on, the plant's step and its sensors
-    (``AgcPlant.step``), on containers holding the FMUs' variables and the parameter objects the
-    slaves build. No FMI and no recording: the model's own cost. Returns ``run()``, one 3 s
+    (``ControllerSlave.step``), the command passed on, the plant's step with its sensors'
+    sample (``AgcPlant.step``: ``physics.step`` with ``Sensors.measure``), on containers
+    holding the FMUs' variables and the parameter objects the slaves build. No FMI and no recording: the model's own cost. Returns ``run()``, one 3 s
     step-up loop from rest (its final position is the FMU loop's)."""
     from types import SimpleNamespace
 
     from fmu_common.variables import defaults
 
     values = dict(physics.DEFAULTS, **defaults(sensors.PARAMETERS))
-    if hasattr(physics, "step"):
-        plant_params, step = physics.Plant(values), physics.step
+    sample = None
+    if hasattr(sensors, "Sensors"):  # AgcPlant.step: physics.step with the sensors' sample
+        plant_params, sample = physics.Plant(values), sensors.Sensors(values).measure
     else:  # an older plant (bench_core --baseline): what its AgcPlant.step called
-        plant_params = values
+        plant_params = values if not hasattr(physics, "Plant") else physics.Plant(values)
 
         def step(s, dt, params):
             state = physics.advance((s.x, s.xdot, s.p_L, s.z), (s.v, s.F_load, s.k_load,
                                                                  s.x_load), dt, params)
             s.x, s.xdot, s.p_L, s.z, s.F_f, s.u, s.q_L = physics.output_values(
                 state, (s.v, s.F_load), params)
+
+        step = physics.step if hasattr(physics, "step") else step
+        measure = sensors.measure
+
+        def plant_step(s, dt):
+            step(s, dt, plant_params)
+            measure(s, plant_params, s.x, s.xdot, s.p_L, dt)
     law_params = getattr(law, "Parameters", dict)(defaults(law.PARAMETERS))
     names = lambda rows: {r.name: r.start for r in rows}  # noqa: E731
     steps = int(round(t_end / dt))
@@ -133,12 +141,18 @@ def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
         ctrl = SimpleNamespace(**names(law.STATES + law.OUTPUTS + law.EXTRA_INPUTS), v=0.0,
                                x_d=0.0, e=0.0)
         law.reset(ctrl, law_params, 0.0, 0.0, 0.0, 0.0)
-        update, measure = law.update, sensors.measure
+        update = law.update
+        if sample is not None:
+            step = physics.step
+            for _ in range(steps):
+                update(ctrl, law_params, X_REF, plant.x_m, plant.xdot_m, plant.p_L_m, dt)
+                plant.v = ctrl.v
+                step(plant, dt, plant_params, sample)
+            return plant.x
         for _ in range(steps):
             update(ctrl, law_params, X_REF, plant.x_m, plant.xdot_m, plant.p_L_m, dt)
             plant.v = ctrl.v
-            step(plant, dt, plant_params)
-            measure(plant, plant_params, plant.x, plant.xdot, plant.p_L, dt)
+            plant_step(plant, dt)
         return plant.x
 
     return run

@@ -20,7 +20,12 @@ _INF = math.inf
 #: the core's modes, by the number :attr:`CallState.mode` holds
 MODES = ("instantiated", "initialization", "step", "terminated")
 INITIALIZATION, STEP, TERMINATED = 1, 2, 3
-#: The shortest communication step a model takes [s] (``SlaveCore.do_step``).
+#: The shortest communication step a model takes [s]. A shorter one only moves the FMU's clock
+#: and is added to the next step (:func:`advance`): 1e-9 s is six orders of magnitude below
+#: the 1 ms the models are made for and three below the plant's fastest motion (the bristles
+#: relax in microseconds), so no output changes by more than rounding, and no law sees a sample
+#: interval so short that its arithmetic (a difference quotient, a mean flow over the step)
+#: would be mostly rounding error.
 MIN_STEP = 1e-9
 
 

@@ -44,19 +44,16 @@ import traceback
 import types
 from typing import NamedTuple, Optional
 
-from fmu_common.calls import MIN_STEP, MODES, STEP, CallState, do_step, get_real, set_real
+from fmu_common.calls import (  # noqa: F401 - MIN_STEP: named here by the docs and tests
+    MIN_STEP, MODES, STEP, CallState, do_step, get_real, set_real)
 from fmu_common.model_core import describe as describe_core
 from fmu_common.variables import domain_error
 
 _INF = math.inf
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
-#: MIN_STEP (fmu_common.calls): the shortest communication step a model takes [s]. A shorter
-#: one only moves the FMU's clock and is added to the next step (``SlaveCore.do_step``): 1e-9 s
-#: is six orders of magnitude below the 1 ms the models are made for and three below the
-#: plant's fastest motion (the bristles relax in microseconds), so no output changes by more
-#: than rounding, and no law sees a sample interval so short that its arithmetic (a difference
-#: quotient, a mean flow over the step) would be mostly rounding error.
+#: MIN_STEP (from fmu_common.calls, which says why 1e-9 s): the shortest communication step a
+#: model takes; a shorter one only moves the FMU's clock and is added to the next step.
 
 
 #: resources folder -> what describe_core said at the FMU's first instance in this process: a
@@ -220,6 +217,7 @@ class SlaveCore:
     @_checks_own_results.setter
     def _checks_own_results(self, value: bool) -> None:
         self._calls.checks = bool(value)
+        self._saved = None  # a snapshot of before the change is no rollback point after it
 
     def _message(name):  # noqa: N805 - a property factory of the class body
         def get(self):

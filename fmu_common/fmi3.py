@@ -100,11 +100,9 @@ class Fmi3Slave(SlaveCore, _Fmi3SlaveBinding):
     def log_warning(self, message: str) -> None:
         self.log(message, Fmi3Status.warning)
 
-    def get_float64(self, vrs):
-        return self.get_real(vrs)
-
-    def set_float64(self, vrs, values):
-        self.set_real(vrs, values)
+    # the core's compiled calls themselves (fmu_common.calls), not a method around them
+    get_float64 = SlaveCore.get_real
+    set_float64 = SlaveCore.set_real
 
     # ---- model description ----------------------------------------------------------------
     def to_xml(self, model_options=None):

@@ -147,6 +147,9 @@ def initial_dependencies(slave, count: int = POINTS, seed: int = SEED) -> dict[s
     at one of the :func:`generic_points` of ``slave`` (a slave instance; its variables are
     put back as they were)."""
     saved = dict(slave.__dict__)
+    calls = slave._calls   # the core's mode, clock and flags (fmu_common.calls.CallState)
+    fields = ("mode", "ready", "time_known", "checks", "time", "carry")
+    saved_calls = [getattr(calls, field) for field in fields]
     try:
         found = {spec.name: set() for spec in slave.OUTPUTS}
         for point in generic_points(slave, count, seed):
@@ -155,5 +158,7 @@ def initial_dependencies(slave, count: int = POINTS, seed: int = SEED) -> dict[s
     finally:
         slave.__dict__.clear()
         slave.__dict__.update(saved)
+        for field, value in zip(fields, saved_calls):
+            setattr(calls, field, value)
     order = [spec.name for spec in knowns(slave)]
     return {name: [k for k in order if k in names] for name, names in found.items()}

@@ -55,16 +55,17 @@ class ControllerSlave(GuardedSlave):
         return errors or list(self.LAW.validate(self.parameter_values()))
 
     def initialize(self) -> None:
-        self.params = self._law_parameters()
+        self.after_restore()
         self.LAW.reset(self, self.params, self.x_ref, self.x, self.xdot, self.p_L)
-        # a law whose update is all or nothing says so (SlaveCore.step); the others, and a
-        # subclass's own step, are checked by the core
-        checks = getattr(self.LAW, "checks_own_results", None)
-        self._checks_own_results = bool(type(self).step is ControllerSlave.step and checks
-                                        and checks(self.params))
 
     def after_restore(self) -> None:
         self.params = self._law_parameters()
+        # a law whose update is all or nothing says so (SlaveCore.step); the others, and a
+        # subclass's own step, are checked by the core. From the parameters, so also after a
+        # restored FMU state of other parameters (state_feedback decides it).
+        checks = getattr(self.LAW, "checks_own_results", None)
+        self._checks_own_results = bool(type(self).step is ControllerSlave.step and checks
+                                        and checks(self.params))
 
     def _law_parameters(self):
         """The law's parameter mapping: in its own form (``LAW.Parameters``) where it has one."""

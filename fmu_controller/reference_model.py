@@ -245,36 +245,41 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     theta1, theta2, theta3, theta4 = S.theta1, S.theta2, S.theta3, S.theta4
     dt_last, F_load_f, u_delivered = S.dt_last, S.F_load_f, S.u_delivered
     win_volume, win_branch = S.win_volume, S.win_branch
-    if S.dt_last > 0.0:
-        _learn(S, P, s, x, p_L, S.dt_last)
-    F_load = st.get("F_load", 0.0)   # the extra inputs: absent in a bare container
-    if P.omega_L > 0.0:  # the load cell, smoothed (step 7)
-        S.F_load_f += -c_expm1(-P.omega_L * dt) * (F_load - S.F_load_f)
-    else:
-        S.F_load_f = F_load
-    r0, r1, r2, r3 = S.r0, S.r1, S.r2, S.r3
-    u_ff = _feedforward(P, S, r0, r1, r2, r3, x_ref, S.z_hat, dt, S.F_load_f,
-                        st.get("k_load", 0.0))
-    eps = r0 - x
-    u_d = u_ff + P.Kp * eps + S.v_i
-    phi_r = 0.5 * (1.0 + c_tanh(u_ff / P.e0))
-    v = (phi_r * (u_d + S.theta2) / S.theta1
-         + (1.0 - phi_r) * (u_d + S.theta4) / S.theta3)
-    v_max = P.v_max
-    S.v_last = S.v
-    S.v = -v_max if v < -v_max else v_max if v > v_max else v  # clip(), inline: per sample
-    if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
-        S.v_i += P.Ki * eps * dt
-    if P.omega_L > 0.0:
-        F_meas = P.A_c * p_L - S.F_a - P.m_c * r2  # the load estimate, for the record
-        S.F_load_hat += -c_expm1(-P.omega_L * dt) * (F_meas - S.F_load_hat)
-    S.u_ff, S.z_hat, S.e = u_ff, S.z_b, -eps
-    S.x_last, S.p_L_last, S.dt_last = x, p_L, dt
-    # the prefilter to t + dt, x_ref held (prefilter.advance)
-    S.r0 = _row(P.a00, P.a01, P.a02, P.a03, P.b0, r0, r1, r2, r3, x_ref)
-    S.r1 = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
-    S.r2 = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
-    S.r3 = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
+    try:  # an exception leaves s as it was too: _learn's estimates taken back
+        if S.dt_last > 0.0:
+            _learn(S, P, s, x, p_L, S.dt_last)
+        F_load = st.get("F_load", 0.0)   # the extra inputs: absent in a bare container
+        if P.omega_L > 0.0:  # the load cell, smoothed (step 7)
+            S.F_load_f += -c_expm1(-P.omega_L * dt) * (F_load - S.F_load_f)
+        else:
+            S.F_load_f = F_load
+        r0, r1, r2, r3 = S.r0, S.r1, S.r2, S.r3
+        u_ff = _feedforward(P, S, r0, r1, r2, r3, x_ref, S.z_hat, dt, S.F_load_f,
+                            st.get("k_load", 0.0))
+        eps = r0 - x
+        u_d = u_ff + P.Kp * eps + S.v_i
+        phi_r = 0.5 * (1.0 + c_tanh(u_ff / P.e0))
+        v = (phi_r * (u_d + S.theta2) / S.theta1
+             + (1.0 - phi_r) * (u_d + S.theta4) / S.theta3)
+        v_max = P.v_max
+        S.v_last = S.v
+        S.v = -v_max if v < -v_max else v_max if v > v_max else v  # clip(), inline: per sample
+        if abs(v) <= v_max or (eps > 0.0) != (v > 0.0):   # conditional integration
+            S.v_i += P.Ki * eps * dt
+        if P.omega_L > 0.0:
+            F_meas = P.A_c * p_L - S.F_a - P.m_c * r2  # the load estimate, for the record
+            S.F_load_hat += -c_expm1(-P.omega_L * dt) * (F_meas - S.F_load_hat)
+        S.u_ff, S.z_hat, S.e = u_ff, S.z_b, -eps
+        S.x_last, S.p_L_last, S.dt_last = x, p_L, dt
+        # the prefilter to t + dt, x_ref held (prefilter.advance)
+        S.r0 = _row(P.a00, P.a01, P.a02, P.a03, P.b0, r0, r1, r2, r3, x_ref)
+        S.r1 = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
+        S.r2 = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
+        S.r3 = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
+    except BaseException:
+        st["theta1_hat"], st["theta2_hat"] = theta1, theta2
+        st["theta3_hat"], st["theta4_hat"] = theta3, theta4
+        raise
     if not _finite(S):  # all or nothing (SlaveCore.step): nothing of this sample is kept
         st["theta1_hat"], st["theta2_hat"] = theta1, theta2
         st["theta3_hat"], st["theta4_hat"] = theta3, theta4

@@ -47,14 +47,14 @@ class AgcPlant(Fmi2Slave):
         self.after_restore()
         self._publish((self.x_start, self.xdot_start, self.p_L_start, self.z_start))
         sensors.reset(self, self.params, self.x, self.xdot, self.p_L)
-        # this class's step (below) is all or nothing (SlaveCore.step); a subclass's own step
-        # is checked by the core
-        self._checks_own_results = type(self).step is AgcPlant.step
 
     def after_restore(self):
         values = self.parameter_values()
         self.params = physics.Plant(values)  # the typed parameters: its step reads no dict
         self._sensors = sensors.Sensors(values)
+        # this class's step (below) is all or nothing (SlaveCore.step); a subclass's own step
+        # is checked by the core
+        self._checks_own_results = type(self).step is AgcPlant.step
 
     # All or nothing: the physics' results (checked finite) are held in the Plant, the sensors
     # sample the new state (written only when finite), then the state is written; a refusal at

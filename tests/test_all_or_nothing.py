@@ -119,17 +119,7 @@ def test_a_law_result_that_is_not_finite_refuses_the_sample_and_keeps_the_last_g
 
 
 def test_a_refused_sample_takes_back_the_dead_band_update_of_its_window(monkeypatch):
-    # every sample closes a learning window (learn_window = 1), and every error updates the
-    # estimates (no dead zone): the update of the refused sample must not stay behind
-    p = reference_model.Parameters(dict(defaults(adaptive.PARAMETERS), learn_window=1.0,
-                                        learn_dead_zone=0.0))
-    names = {r.name: r.start for r in adaptive.STATES + adaptive.OUTPUTS + adaptive.EXTRA_INPUTS}
-    s = SimpleNamespace(**names, v=0.0, x_d=0.0, e=0.0)
-    adaptive.reset(s, p, 0.0, 0.0, 0.0, 0.0)
-    x = 0.0
-    for k in range(40):
-        assert adaptive.update(s, p, 5e-4, x, 0.0, 1e5, DT) is None
-        x += 2e-6
+    s, p, x = learning_container()
     before = dict(vars(s))
     moved = []
 
@@ -158,3 +148,56 @@ def test_a_subclass_with_its_own_step_is_checked_by_the_core():
 
     assert not started(OwnStep)[0]._checks_own_results
     assert not started(OwnLaw)[0]._checks_own_results
+
+
+def test_storing_every_variable_at_every_sample_gives_the_same_trajectory(monkeypatch):
+    # the law stores its once-a-window variables only when they change: as if it stored all
+    checked = loop(checked=True)
+    monkeypatch.setattr(reference_model, "_same", lambda a, b: False)
+    assert loop(checked=True) == checked
+
+
+def learning_container():
+    """A container of the adaptive law 40 samples into a move, every sample a learning window
+    whose error updates the estimates (learn_window = 1, no dead zone)."""
+    p = reference_model.Parameters(dict(defaults(adaptive.PARAMETERS), learn_window=1.0,
+                                        learn_dead_zone=0.0))
+    names = {r.name: r.start for r in adaptive.STATES + adaptive.OUTPUTS + adaptive.EXTRA_INPUTS}
+    s = SimpleNamespace(**names, v=0.0, x_d=0.0, e=0.0)
+    adaptive.reset(s, p, 0.0, 0.0, 0.0, 0.0)
+    x = 0.0
+    for k in range(40):
+        assert adaptive.update(s, p, 5e-4, x, 0.0, 1e5, DT) is None
+        x += 2e-6
+    return s, p, x
+
+
+def test_an_exception_after_the_dead_band_update_takes_it_back(monkeypatch):
+    s, p, x = learning_container()
+    before = dict(vars(s))
+    original, moved = reference_model.learn_dead_zone, []
+
+    def spy(container, *args):
+        start = container.theta1_hat, container.theta3_hat
+        original(container, *args)
+        moved.append((container.theta1_hat, container.theta3_hat) != start)
+
+    def boom(*args):
+        raise ZeroDivisionError("in the prefilter")
+
+    monkeypatch.setattr(reference_model, "learn_dead_zone", spy)
+    monkeypatch.setattr(reference_model, "_row", boom)
+    with pytest.raises(ZeroDivisionError):
+        adaptive.update(s, p, 5e-4, x, 0.0, 3e5, DT)
+    assert any(moved), "the sample did not move the estimates: the test proves nothing"
+    assert vars(s) == before
+
+
+def test_a_restored_state_of_other_parameters_decides_who_checks():
+    full, _ = started(AdaptiveBacksteppingController, state_feedback=1.0)
+    default, _ = started(AdaptiveBacksteppingController)
+    assert default._checks_own_results and not full._checks_own_results
+    default._set_fmu_state(full._get_fmu_state())
+    assert default.state_feedback == 1.0 and not default._checks_own_results
+    full._set_fmu_state(started(AdaptiveBacksteppingController)[0]._get_fmu_state())
+    assert full._checks_own_results

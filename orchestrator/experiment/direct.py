@@ -114,7 +114,8 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS
                            + tuple(getattr(law, "EXTRA_INPUTS", ()))})
     law.reset(s, p, state[0] if x_ref0 is None else x_ref0, m.x_m, m.xdot_m, m.p_L_m)
-    advance, update, measure = physics.advance, law.update, sensor_model.measure
+    # the sensors' sample with their parameters typed once, as the plant FMU does
+    advance, update, measure = physics.advance, law.update, sensor_model.Sensors(ps).measure
     m_r, m_l, b_r, b_l = pp["m_r"], pp["m_l"], pp["b_r"], pp["b_l"]
     friction = physics.friction_force
     jacobi, plant_first = coupling == "jacobi", coupling == "plant-first"
@@ -128,7 +129,7 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
             v = v_held
             if k < n - 1:
                 state = advance(state, (v, F_load_fn(t)), dt, pp)
-                measure(m, ps, state[0], state[1], state[2], dt)
+                measure(m, state[0], state[1], state[2], dt)
             update(s, p, x_ref_fn(t), m.x_m, m.xdot_m, m.p_L_m, dt)
             v_held = s.v
         else:
@@ -142,6 +143,6 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
                + estimates(s))
         if k < n - 1 and not plant_first:
             state = advance(state, (v, F_load_fn(t)), dt, pp)
-            measure(m, ps, state[0], state[1], state[2], dt)
+            measure(m, state[0], state[1], state[2], dt)
     table = np.array(rows, dtype=float).reshape(n, len(COLUMNS) + len(names)).T.copy()
     return dict(zip(COLUMNS + names, table))
