@@ -7,8 +7,8 @@ the fields of one :class:`CallState` per slave, C fields when compiled (``calls.
 calls are functions here, bound as the core's methods (``SlaveCore.do_step = do_step``: a
 compiled function, where a method would add a call): one attribute read per call
 (``slave._calls``), then C. The core keeps its names (``_mode``, ``_time``, ...) as
-properties over these fields, so that everything else reads as before. Standard library only; the ``.py`` is the source and the
-fallback, with the same results.
+properties over these fields, so that everything else reads as before. Standard library only;
+the ``.py`` is the source and the fallback, with the same results.
 """
 from __future__ import annotations
 
@@ -72,10 +72,7 @@ def do_step(slave, current_time, step_size):
                             "number; step refused")
             return False
         if not (isinstance(current_time, (int, float)) and -_INF < current_time < _INF):
-            slave.log_error(f"currentCommunicationPoint = {current_time!r} but the last step "
-                            f"ended at t = {slave._time!r}; step refused (use "
-                            f"{slave.CALLS['SetFMUstate or Reset']} to go back)")
-            return False
+            return _wrong_point(slave, current_time)
         return advance(slave, calls, current_time, step_size)
     except Exception:  # never let an exception reach the binary
         slave.log_error(f"doStep at t = {current_time!r} failed:\n" + traceback.format_exc())
@@ -89,10 +86,7 @@ def advance(slave, calls, current_time, step_size):
     the core's checked step (``slave._checked_step``). True when the step was taken."""
     tolerance = 1e-9 + 1e-6 * step_size
     if calls.time_known and abs(current_time - calls.time) > tolerance:
-        slave.log_error(f"currentCommunicationPoint = {current_time!r} but the last step ended "
-                        f"at t = {calls.time!r}; step refused (use "
-                        f"{slave.CALLS['SetFMUstate or Reset']} to go back)")
-        return False
+        return _wrong_point(slave, current_time)
     # A step far below anything a model here resolves (a host's rounding remainder:
     # OMSimulator's time + h sums end a 3 s run with a step of 2.2e-13 s) is no step of the
     # model: the clock moves, every variable holds, and the interval is added to the next
@@ -114,6 +108,15 @@ def advance(slave, calls, current_time, step_size):
     calls.time, calls.time_known = current_time + step_size, True
     calls.carry = 0.0
     return True
+
+
+def _wrong_point(slave, current_time):
+    """Refuse a step whose ``currentCommunicationPoint`` is not where the last one ended
+    (or is not a finite number): logged, False."""
+    slave.log_error(f"currentCommunicationPoint = {current_time!r} but the last step ended at "
+                    f"t = {slave._time!r}; step refused (use "
+                    f"{slave.CALLS['SetFMUstate or Reset']} to go back)")
+    return False
 
 
 def get_real(slave, vrs):

@@ -52,8 +52,6 @@ from fmu_common.variables import domain_error
 _INF = math.inf
 #: the variable groups in registration order (value references follow it)
 KINDS = ("parameter", "input", "output", "local")
-#: MIN_STEP (from fmu_common.calls, which says why 1e-9 s): the shortest communication step a
-#: model takes; a shorter one only moves the FMU's clock and is added to the next step.
 
 
 #: resources folder -> what describe_core said at the FMU's first instance in this process: a

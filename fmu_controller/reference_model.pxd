@@ -70,7 +70,7 @@ cdef void _learn(Sample S, Parameters P, s, double x, double p_L, double dt)
                v_max=cython.double, F_meas=cython.double, theta1=cython.double,
                theta2=cython.double, theta3=cython.double, theta4=cython.double,
                dt_last=cython.double, F_load_f=cython.double, u_delivered=cython.double,
-               win_volume=cython.double, win_branch=cython.double)
+               win_volume=cython.double, win_branch=cython.double, kept=cython.bint)
 cpdef sample_update(s, p, double x_ref, double x, double p_L, double dt)
 
 @cython.locals(total=cython.double)

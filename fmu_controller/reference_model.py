@@ -245,7 +245,9 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     theta1, theta2, theta3, theta4 = S.theta1, S.theta2, S.theta3, S.theta4
     dt_last, F_load_f, u_delivered = S.dt_last, S.F_load_f, S.u_delivered
     win_volume, win_branch = S.win_volume, S.win_branch
-    try:  # an exception leaves s as it was too: _learn's estimates taken back
+    kept = False
+    try:  # all or nothing (SlaveCore.step): a refusal or an exception keeps nothing of
+        # this sample, and _learn's estimates, which it writes to s, are taken back
         if S.dt_last > 0.0:
             _learn(S, P, s, x, p_L, S.dt_last)
         F_load = st.get("F_load", 0.0)   # the extra inputs: absent in a bare container
@@ -276,15 +278,14 @@ def sample_update(s, p, x_ref, x, p_L, dt):
         S.r1 = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
         S.r2 = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
         S.r3 = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
-    except BaseException:
-        st["theta1_hat"], st["theta2_hat"] = theta1, theta2
-        st["theta3_hat"], st["theta4_hat"] = theta3, theta4
-        raise
-    if not _finite(S):  # all or nothing (SlaveCore.step): nothing of this sample is kept
-        st["theta1_hat"], st["theta2_hat"] = theta1, theta2
-        st["theta3_hat"], st["theta4_hat"] = theta3, theta4
-        return _not_finite(S)
-    _store(S, st)
+        if not _finite(S):
+            return _not_finite(S)
+        _store(S, st)
+        kept = True
+    finally:
+        if not kept:
+            st["theta1_hat"], st["theta2_hat"] = theta1, theta2
+            st["theta3_hat"], st["theta4_hat"] = theta3, theta4
     # (theta*_hat: _learn's update has already written any change to s)
     if not _same(S.dt_last, dt_last):
         st["dt_last"] = S.dt_last
@@ -305,7 +306,8 @@ def _same(a, b):
 
 
 def _finite(S):
-    """Whether every variable of the sample ``S`` is finite."""
+    """Whether every variable of the sample ``S`` (the fields of :data:`VARIABLES`) is finite:
+    their sum, field by field in C when compiled; the names only when it is not finite."""
     total = (S.r0 + S.r1 + S.r2 + S.r3 + S.v + S.v_last + S.x_last + S.p_L_last + S.dt_last
              + S.v_i + S.z_hat + S.u_ff + S.e + S.F_load_f + S.F_load_hat + S.theta1 + S.theta2
              + S.theta3 + S.theta4 + S.u_delivered + S.win_count + S.win_volume + S.win_leak
@@ -317,19 +319,16 @@ def _finite(S):
 
 def _not_finite(S):
     """``"produced v = nan"`` for the first variable of ``S`` that is not finite (the command
-    first), or None."""
-    values = {"v": S.v, "x_d": S.r0, "x_d_dot": S.r1, "x_d_ddot": S.r2, "x_d_dddot": S.r3,
-              "v_last": S.v_last, "x_last": S.x_last, "p_L_last": S.p_L_last,
-              "dt_last": S.dt_last, "v_i": S.v_i, "z_hat": S.z_hat, "u_ff": S.u_ff, "e": S.e,
-              "F_load_f": S.F_load_f, "F_load_hat": S.F_load_hat, "theta1_hat": S.theta1,
-              "theta2_hat": S.theta2, "theta3_hat": S.theta3, "theta4_hat": S.theta4,
-              "u_delivered": S.u_delivered, "win_count": S.win_count,
-              "win_volume": S.win_volume, "win_leak": S.win_leak, "win_v_sum": S.win_v_sum,
-              "win_branch": S.win_branch, "win_span": S.win_span}
-    for name, value in values.items():
+    first, then the order of :data:`VARIABLES`), or None."""
+    for field in _CHECK_ORDER:
+        value = getattr(S, field)
         if not math.isfinite(value):
-            return f"produced {name} = {value!r}"
+            return f"produced {VARIABLES[field]} = {value!r}"
     return None
+
+
+#: the fields of :data:`VARIABLES` in the order :func:`_not_finite` names them
+_CHECK_ORDER = ("v",) + tuple(field for field in VARIABLES if field != "v")
 
 
 def _load(S, st):
