@@ -16,8 +16,9 @@ disturbs):
 (b') the same loop without FMI on the modules the FMUs run, recording every sample as the
      direct loop does (its Python loop and recording cost nearly what the model does);
 (m)  the model's own cost: the calls the two FMUs' steps make (the law's sample, the plant's
-     step and sensors), on the FMUs' own modules and parameter objects, in a bare loop
-     (``loops.model_loop``; its final position is checked against the FMU loop's);
+     step and sensors), on the FMUs' own modules, parameter objects and records of variables
+     (as the slaves are), in a bare loop (``loops.model_loop``; its final position is checked
+     against the FMU loop's);
 (g)  the two FMUs' slave classes (their own scripts and modules) called in Python as the
      master calls the FMUs, no binary (``loops.slave_loops``), and (g_step) the same calling
      ``step`` instead of ``do_step``: g - g_step is what do_step's guards, snapshot and check

@@ -102,10 +102,13 @@ def direct_run(direct=None, law=None):
 def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
     """(m): the model calls the two FMUs make at every step, on the modules ``physics``,
     ``sensors`` and ``law`` (the FMUs' own in ``bench_core``), in a bare loop: the law's sample
-    (``ControllerSlave.step``), the command passed on, the plant's step with its sensors'
-    sample (``AgcPlant.step``: ``physics.step`` with ``Sensors.measure``), on containers
-    holding the FMUs' variables and the parameter objects the slaves build. No FMI and no recording: the model's own cost. Returns ``run()``, one 3 s
-    step-up loop from rest (its final position is the FMU loop's)."""
+    (``ControllerSlave.step``: what ``law.update`` comes to, ``law.update_for``), the command
+    passed on, the plant's step with its sensors' sample (``AgcPlant.step``:
+    ``sensors.measured_step``, or ``physics.step`` with ``Sensors.measure`` in older trees), on
+    containers holding the FMUs' variables (on their records, ``law.RECORD`` and
+    ``sensors.RECORD``, where the modules have them, as the FMUs' slaves) and the parameter
+    objects the slaves build. No FMI and no recording: the model's own cost. Returns ``run()``,
+    one 3 s step-up loop from rest (its final position is the FMU loop's)."""
     from types import SimpleNamespace
 
     from fmu_common.variables import defaults
@@ -113,7 +116,8 @@ def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
     values = dict(physics.DEFAULTS, **defaults(sensors.PARAMETERS))
     sample = None
     if hasattr(sensors, "Sensors"):  # AgcPlant.step: physics.step with the sensors' sample
-        plant_params, sample = physics.Plant(values), sensors.Sensors(values).measure
+        plant_params, sensors_object = physics.Plant(values), sensors.Sensors(values)
+        sample = sensors_object.measure
     else:  # an older plant (bench_core --baseline): what its AgcPlant.step called
         plant_params = values if not hasattr(physics, "Plant") else physics.Plant(values)
 
@@ -132,16 +136,34 @@ def model_loop(physics, sensors, law, t_end: float = 3.0, dt: float = 1e-3):
     law_params = getattr(law, "Parameters", dict)(defaults(law.PARAMETERS))
     names = lambda rows: {r.name: r.start for r in rows}  # noqa: E731
     steps = int(round(t_end / dt))
+    # the law's variables on its record where it has one (law.RECORD), as the FMU's slave
+    record = getattr(law, "RECORD", None)
+    record = None if record is None else type("Container", (record,), {})
+    plant_record = getattr(sensors, "RECORD", None)   # the plant FMU's variables, the same
+    plant_record = None if plant_record is None else type("PlantContainer", (plant_record,), {})
 
     def run():
-        plant = SimpleNamespace(**names(sensors.STATES + sensors.OUTPUTS), x=0.0, xdot=0.0,
+        plant = SimpleNamespace() if plant_record is None else plant_record()
+        for name, value in dict(names(sensors.STATES + sensors.OUTPUTS), x=0.0, xdot=0.0,
                                 p_L=0.0, z=0.0, F_f=0.0, u=0.0, q_L=0.0, v=0.0, F_load=0.0,
-                                k_load=0.0, x_load=0.0)
+                                k_load=0.0, x_load=0.0).items():
+            setattr(plant, name, value)
         sensors.reset(plant, plant_params, 0.0, 0.0, 0.0)
-        ctrl = SimpleNamespace(**names(law.STATES + law.OUTPUTS + law.EXTRA_INPUTS), v=0.0,
-                               x_d=0.0, e=0.0)
+        ctrl = SimpleNamespace() if record is None else record()
+        for name, value in dict(names(law.STATES + law.OUTPUTS + law.EXTRA_INPUTS), v=0.0,
+                                x_d=0.0, e=0.0).items():
+            setattr(ctrl, name, value)
         law.reset(ctrl, law_params, 0.0, 0.0, 0.0, 0.0)
-        update = law.update
+        # what the controller FMU's step calls with these parameters (law.update_for), as it
+        update = law.update_for(law_params) if hasattr(law, "update_for") else law.update
+        if hasattr(sensors, "measured_step"):  # the plant FMU's step: AgcPlant.step
+            plant.params, plant._sensors = plant_params, sensors_object
+            step = sensors.measured_step
+            for k in range(steps):
+                update(ctrl, law_params, X_REF, plant.x_m, plant.xdot_m, plant.p_L_m, dt)
+                plant.v = ctrl.v
+                step(plant, k * dt, dt)
+            return plant.x
         if sample is not None:
             step = physics.step
             for _ in range(steps):

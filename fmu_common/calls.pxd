@@ -22,5 +22,5 @@ cpdef list get_real(slave, vrs)
 
 @cython.locals(calls=CallState, store=dict, names=list, count=cython.Py_ssize_t,
                vr=cython.Py_ssize_t, low=cython.double, high=cython.double,
-               number=cython.double)
+               number=cython.double, field=cython.bint)
 cpdef set_real(slave, vrs, values)

@@ -34,9 +34,10 @@ class CallState:
     may take its fast path (``ready``: in step mode, nothing to tell, refuse or report), the
     end of the last step (``time``; ``time_known`` false before FMI 3's first step), the
     carried remainder of steps below :data:`MIN_STEP`, whether the model checks its own
-    results (``checks``), the instance's variables (``values``, its ``__dict__``), their names
-    by value reference (``names``) and the inputs by value reference (``inputs``: ``(name,
-    low, high)`` or None)."""
+    results (``checks``), the instance's variables (``values``, its ``__dict__``; not those
+    held as C fields of a model's record: ``SlaveCore._record``), their names by value
+    reference (``names``) and the inputs by value reference (``inputs``: ``(name, low, high,
+    in_record)`` or None)."""
 
     def __init__(self, values, names, inputs):
         self.mode = 0
@@ -132,7 +133,7 @@ def get_real(slave, vrs):
         for vr in vrs:
             name = names[vr]
             value = values.get(name)
-            if value is None:  # a variable that is not an instance attribute (FMI 3's time)
+            if value is None:  # not in the instance dict: a record's C field, FMI 3's time
                 value = getattr(slave, name)
             result.append(value)
         return result
@@ -144,7 +145,8 @@ def get_real(slave, vrs):
 
 def set_real(slave, vrs, values):
     """``fmi2SetReal`` (``SlaveCore.set_real``): an input within its bounds is stored at once
-    (one lookup, two comparisons, one store); anything else goes to ``slave._set_one``, which
+    (one lookup, two comparisons, one store: into the instance dict, or the C field of the
+    model's record that holds it); anything else goes to ``slave._set_one``, which
     checks it (and refuses every value after Terminate). Never raises: logged."""
     try:
         calls = slave._calls
@@ -156,10 +158,13 @@ def set_real(slave, vrs, values):
             if 0 <= vr < count:
                 entry = inputs[vr]
                 if entry is not None:
-                    name, low, high = entry
+                    name, low, high, field = entry
                     number = value  # a C double when compiled (a non-number raises: logged)
                     if low <= number <= high:
-                        store[name] = value
+                        if field:   # a C field of the model's record (SlaveCore._record)
+                            setattr(slave, name, number)
+                        else:
+                            store[name] = value
                         continue
             slave._set_one(names[vr], value)
     except Exception:  # never let an exception reach the binary

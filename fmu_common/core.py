@@ -27,6 +27,11 @@ The three calls a master makes at every step (``doStep``, ``fmi2GetReal``, ``fmi
 the state they read are :mod:`fmu_common.calls`, compiled functions bound as this class's
 methods; the state's names here (``_mode``, ``_time``, ``_carry``, ...) are properties over it.
 
+A model's variables are instance attributes, in the instance dict, or C fields of a record its
+slave class derives from (an extension type: ``fmu_controller.reference_model.LawVariables``,
+``fmu_plant.sensors.MeasuredPlant`` in the compiled core), which its step reads and writes as C
+doubles; :attr:`SlaveCore._record` names those, and every reader here takes them as attributes.
+
 An FMI version is a thin adapter on top (:mod:`fmu_common.slave` for FMI 2,
 :mod:`fmu_common.fmi3` for FMI 3): it derives from this class and from its binding's slave class,
 turns a ``Var`` row into the binding's variable (:meth:`_make_variable`), names the calls in
@@ -107,9 +112,16 @@ class SlaveCore:
         self._pending = ""
         self._by_name = {}          # name -> (Var, binding variable)
         self._kind_by_name = {}
+        #: the variables held as C fields of a record the class derives from (a model's own
+        #: record, e.g. fmu_controller.reference_model.LawVariables when compiled): not in the
+        #: instance dict, read and written as attributes (inputs, outputs, locals; never a
+        #: parameter: the check below refuses one)
+        self._record = tuple(spec.name for spec in self.INPUTS + self.OUTPUTS + self.LOCALS
+                             if record_field(type(self), spec.name))
         for kind, specs in zip(KINDS, (self.PARAMETERS, self.INPUTS, self.OUTPUTS, self.LOCALS)):
             for spec in specs:
-                if spec.name in self.__dict__ or hasattr(type(self), spec.name):
+                if spec.name in self.__dict__ or (hasattr(type(self), spec.name)
+                                                  and spec.name not in self._record):
                     # (a class attribute too: the hot paths read variables from __dict__)
                     raise ValueError(f"variable name {spec.name!r} clashes with an attribute")
                 setattr(self, spec.name, float(spec.start))
@@ -119,19 +131,23 @@ class SlaveCore:
                 self._kind_by_name[spec.name] = kind
         # Hot paths of get/set: names by value reference, and the inputs with their bounds by
         # value reference (finite, so that a comparison refuses inf as well as NaN; both signs
-        # stored, so that a set compares without negating a float).
+        # stored, so that a set compares without negating a float) and whether a record holds
+        # them.
         self._names_by_vr = [var.name for var in self.vars.values()]
         inputs = [None] * len(self._names_by_vr)
         for s in self.INPUTS:
             limit = min(self.INPUT_LIMITS.get(s.name, math.inf), sys.float_info.max)
-            inputs[self._by_name[s.name][1].value_reference] = (s.name, -limit, limit)
+            inputs[self._by_name[s.name][1].value_reference] = (s.name, -limit, limit,
+                                                                  s.name in self._record)
         self._calls.names, self._calls.inputs = self._names_by_vr, inputs
         # What a step can change (outputs and locals: inputs and fixed parameters it cannot),
-        # read from the instance dict in one C-level call for the rollback snapshot and the
-        # finiteness check (every variable is a plain instance attribute: checked above).
+        # read in one C-level call for the rollback snapshot and the finiteness check: from the
+        # instance dict (every other variable a plain instance attribute: checked above), or as
+        # attributes of the instance when some are fields of a record (a dict does not hold them).
         self._dynamic = tuple(s.name for s in self.OUTPUTS + self.LOCALS)
-        self._dynamic_of = operator.itemgetter(*self._dynamic) if len(self._dynamic) > 1 \
-            else (lambda values: tuple(values[n] for n in self._dynamic))
+        getter = operator.attrgetter if self._record else operator.itemgetter
+        self._dynamic_of = getter(*self._dynamic) if len(self._dynamic) > 1 \
+            else (lambda values: (getter(self._dynamic[0])(values),))
         #: the dynamic variables as the last doStep left them (its finiteness check read them),
         #: which is the next step's rollback snapshot as long as nothing else wrote them: only
         #: doStep sets it, in step mode, and the two ways into step mode (ExitInitializationMode,
@@ -353,7 +369,7 @@ class SlaveCore:
         result that is not finite is rolled back (called by ``calls.advance``)."""
         saved = self._saved
         if saved is None:
-            saved = self._dynamic_of(self.__dict__)
+            saved = self._dynamic_of(self if self._record else self.__dict__)
         self._saved = None  # until this step has ended, one way or the other
         try:
             refusal = self.step(current_time - carried, step_size + carried)
@@ -364,7 +380,7 @@ class SlaveCore:
             self._restore_dynamic(saved)
             self.log_error(f"doStep at t = {current_time!r} refused: {refusal}; state kept")
             return False
-        after = self._dynamic_of(self.__dict__)
+        after = self._dynamic_of(self if self._record else self.__dict__)
         if not -_INF < sum(after) < _INF:  # a NaN or inf anywhere: the sum is not finite
             bad = [(n, v) for n, v in zip(self._dynamic, after) if not math.isfinite(v)]
             if bad:
@@ -380,9 +396,12 @@ class SlaveCore:
 
     def _restore_dynamic(self, saved):
         """Put the dynamic variables back to ``saved``, which is again the next snapshot."""
-        self.__dict__.update(zip(self._dynamic, saved))
+        if self._record:
+            for name, value in zip(self._dynamic, saved):
+                setattr(self, name, value)
+        else:
+            self.__dict__.update(zip(self._dynamic, saved))
         self._saved = saved
-
     # ---- variable access ------------------------------------------------------------------
     #: fmi2GetReal (fmu_common.calls.get_real)
     get_real = get_real
@@ -484,6 +503,14 @@ def xml_bounds(spec, input_limit):
     if spec.domain == "nonpositive":
         return -spec.limit, 0.0
     return -spec.limit, spec.limit
+
+
+def record_field(cls: type, name: str) -> bool:
+    """True when ``name`` is a C field of an extension type ``cls`` derives from (a data
+    descriptor of a compiled record, such as ``cdef public double``): a variable held there,
+    not in the instance dict."""
+    return isinstance(getattr(cls, name, None), (types.GetSetDescriptorType,
+                                                 types.MemberDescriptorType))
 
 
 def is_adapter(cls) -> bool:

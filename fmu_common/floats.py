@@ -14,7 +14,7 @@ import math
 #: callers only pass arguments for which neither happens).
 C_MATH = {"c_exp": math.exp, "c_expm1": math.expm1, "c_log": math.log, "c_sqrt": math.sqrt,
           "c_tanh": math.tanh, "c_sin": math.sin, "c_isfinite": math.isfinite,
-          "c_copysign": math.copysign}
+          "c_copysign": math.copysign, "c_ceil": math.ceil}
 
 
 def bind_c_math(namespace: dict) -> None:

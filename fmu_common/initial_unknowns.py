@@ -147,6 +147,7 @@ def initial_dependencies(slave, count: int = POINTS, seed: int = SEED) -> dict[s
     at one of the :func:`generic_points` of ``slave`` (a slave instance; its variables are
     put back as they were)."""
     saved = dict(slave.__dict__)
+    record = {name: getattr(slave, name) for name in slave._record}  # C fields, not in it
     calls = slave._calls   # the core's mode, clock and flags (fmu_common.calls.CallState)
     fields = ("mode", "ready", "time_known", "checks", "time", "carry")
     saved_calls = [getattr(calls, field) for field in fields]
@@ -158,6 +159,8 @@ def initial_dependencies(slave, count: int = POINTS, seed: int = SEED) -> dict[s
     finally:
         slave.__dict__.clear()
         slave.__dict__.update(saved)
+        for name, value in record.items():
+            setattr(slave, name, value)
         for field, value in zip(fields, saved_calls):
             setattr(calls, field, value)
     order = [spec.name for spec in knowns(slave)]

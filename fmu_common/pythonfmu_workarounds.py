@@ -46,6 +46,11 @@ PYSTATE_SYMBOL = b"_ZN12_GLOBAL__N_17pyStateE"
 #: FMU under orchestrator.master.isolation) pin their library once; a library belongs to one FMU folder,
 #: so two copies never pin the same one.
 _PINNED: dict = {}
+#: binaries folder -> (path, inode) of the library pinned from it: an instance of an FMU whose
+#: library is pinned (every instance after the first, every fmi2Reset, which instantiates the
+#: slave class again) checks that file with one stat, not the process's whole memory map
+#: (/proc/self/maps: a millisecond in a process with numpy and scipy)
+_PINNED_FROM: dict = {}
 
 
 def restore_script_globals(frame) -> bool:
@@ -76,8 +81,18 @@ def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     if not sys.platform.startswith("linux") or not resources:
         return ""
     binaries = os.path.realpath(os.path.join(resources, os.pardir, "binaries")) + os.sep
+    pinned = _PINNED_FROM.get(binaries)
+    if pinned is not None:
+        try:
+            if os.stat(pinned[0]).st_ino == pinned[1]:  # the same file: pinned, still mapped
+                return ""
+        except OSError:
+            pass  # gone or replaced: look again
     library, inode, base = _mapped_library(binaries)
-    if library is None or (library, inode) in _PINNED:
+    if library is None:
+        return ""
+    if (library, inode) in _PINNED:
+        _PINNED_FROM[binaries] = (library, inode)
         return ""
     value, size = _symbol(library, PYSTATE_SYMBOL)
     if value is None or size != 16:
@@ -94,6 +109,7 @@ def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     handle = ctypes.CDLL(library, mode=os.RTLD_NOW | os.RTLD_NODELETE)
     use.value += 2
     _PINNED[library, inode] = handle
+    _PINNED_FROM[binaries] = (library, inode)
     return ""
 
 

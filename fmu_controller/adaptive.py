@@ -331,6 +331,20 @@ def update(s, p, x_ref, x, xdot, p_L, dt):
     return reference_model.sample_update(s, p, x_ref, x, p_L, dt)   # steps 1-7, plain numbers
 
 
+def update_for(p):
+    """The function :func:`update` comes to with the parameters ``p``, for a caller that
+    samples many times with them (the FMU's step: ``ControllerSlave.after_restore``): the
+    default path's sample (:func:`fmu_controller.reference_model.default_path`), or :func:`update`
+    itself for the full-state path."""
+    return update if p["state_feedback"] else reference_model.default_path
+
+
+#: The class a container of the law's variables may derive from: the default path's variables
+#: are then its C fields (compiled), which a sample copies in and out in C
+#: (:class:`fmu_controller.reference_model.LawVariables`); the FMU's slave is one.
+RECORD = reference_model.LawVariables
+
+
 def checks_own_results(p) -> bool:
     """Whether :func:`update` is all or nothing with the parameters ``p`` (``SlaveCore.step``):
     the default path is (it writes nothing of a sample with a result that is not finite and

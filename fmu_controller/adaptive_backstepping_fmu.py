@@ -4,7 +4,8 @@ Registration only: the law is in :mod:`fmu_controller.adaptive`, the ports and F
 :mod:`fmu_controller.controller_slave`. Ports, units and parameters follow ``INTERFACE.md``.
 """
 from fmu_controller import adaptive
-from fmu_controller.controller_slave import ControllerSlave as Fmi2Slave  # "(Fmi2Slave):"
+# "(Fmi2Slave):" for the binary; the slave is also the record of the law's variables
+from fmu_controller.controller_slave import AdaptiveSlave as Fmi2Slave
 
 
 class AdaptiveBacksteppingController(Fmi2Slave):

@@ -99,8 +99,10 @@ def coefficient_errors(p) -> list[str]:
 
 
 def slave_step(slave, current_time, step_size):
-    """A controller FMU's step (bound as ``ControllerSlave.step``): its law's ``update`` on
-    the slave, its parameters and its inputs; the law's refusal, if any. A compiled function,
-    where a method of the slave module would run as Python."""
-    return slave.LAW.update(slave, slave.params, slave.x_ref, slave.x, slave.xdot, slave.p_L,
-                            step_size)
+    """A controller FMU's step (bound as ``ControllerSlave.step``): its law's ``update`` (or
+    what it comes to with the slave's parameters: ``slave._update``, set by
+    ``ControllerSlave.after_restore``) on the slave, its parameters and its inputs; the law's
+    refusal, if any. A compiled function, where a method of the slave module would run as
+    Python."""
+    return slave._update(slave, slave.params, slave.x_ref, slave.x, slave.xdot, slave.p_L,
+                         step_size)

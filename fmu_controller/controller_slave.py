@@ -18,6 +18,9 @@ the last good ``v`` kept: rolled back by :class:`GuardedSlave`, or, for a law wh
 ``checks_own_results(p)`` is true, never written (its ``update`` is all or nothing and returns
 why it refused: :meth:`fmu_common.core.SlaveCore.step`).
 
+The adaptive controller's script derives from :class:`AdaptiveSlave`, whose law variables are
+the C fields of its law's record (:class:`fmu_controller.reference_model.LawVariables`).
+
 The ports are those of INTERFACE.md (:mod:`fmu_controller.common`); outputs change in
 ``doStep`` only (no direct feedthrough). The variable lists are built from ``LAW`` when the slave
 is instantiated.
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 from fmu_common.slave import GuardedSlave
 from fmu_controller import common
+from fmu_controller.reference_model import LawVariables
 
 
 class ControllerSlave(GuardedSlave):
@@ -60,6 +64,10 @@ class ControllerSlave(GuardedSlave):
 
     def after_restore(self) -> None:
         self.params = self._law_parameters()
+        # what the step calls: the law's update, or the function it comes to with these
+        # parameters where the law says (update_for: one call less per step)
+        update_for = getattr(self.LAW, "update_for", None)
+        self._update = update_for(self.params) if update_for else self.LAW.update
         # a law whose update is all or nothing says so (SlaveCore.step); the others, and a
         # subclass's own step, are checked by the core. From the parameters, so also after a
         # restored FMU state of other parameters (state_feedback decides it).
@@ -73,3 +81,12 @@ class ControllerSlave(GuardedSlave):
 
     #: the law's update on this slave (a compiled function bound as the method)
     step = common.slave_step
+
+
+class AdaptiveSlave(ControllerSlave, LawVariables):
+    """The adaptive controller's slave: a :class:`ControllerSlave` that is also the record of
+    its law's variables (:class:`fmu_controller.reference_model.LawVariables`, C doubles when
+    compiled), so that a sample of the default path copies them in and out in C instead of
+    reading and writing 26 attributes of the instance dictionary. Its other variables (the
+    inputs, the full-state path's estimates) stay in the dictionary. To the FMI calls, the FMU
+    state and every other reader they are attributes like any other."""

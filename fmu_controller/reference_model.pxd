@@ -1,18 +1,22 @@
 # Cython types for fmu_controller/reference_model.py (an "augmenting .pxd": the .py stays plain
 # Python and the fallback). Typed fully: the parameters and the prefilter's matrices as C
-# doubles of a Parameters object, the law's variables of one sample as C doubles of a Sample,
-# every helper a C function on them; update() reads the container's variables once and writes
-# them once. Bit-exact with the .py (no cdivision, no fast-math, `**` as C pow: cpow). If a name
-# below no longer matches reference_model.py, the module fails to compile and is bundled as
-# Python with a warning from `agc-cosim build` (orchestrator/build/compile_core.py).
+# doubles of a Parameters object, the law's variables as C doubles of a LawVariables record (the
+# controller FMU's slave is one), copied into a Sample for a sample and back when it is kept;
+# every helper a C function on them. Bit-exact with the .py (no cdivision, no fast-math, `**`
+# as C pow: cpow). If a name below no longer matches reference_model.py, the module fails to
+# compile and is bundled as Python with a warning from `agc-cosim build`
+# (orchestrator/build/compile_core.py).
 import cython
 from libc.math cimport exp as c_exp, expm1 as c_expm1, log as c_log, tanh as c_tanh
 from libc.math cimport isfinite as c_isfinite, copysign as c_copysign
 
-cdef class Sample:
-    cdef public double r0, r1, r2, r3, v, v_last, x_last, p_L_last, dt_last, v_i, z_hat, u_ff
-    cdef public double e, F_load_f, F_load_hat, u_delivered, theta1, theta2, theta3, theta4
-    cdef public double win_count, win_volume, win_leak, win_v_sum, win_branch, win_span
+cdef class LawVariables:
+    cdef public double x_d, x_d_dot, x_d_ddot, x_d_dddot, v, v_last, x_last, p_L_last, dt_last
+    cdef public double v_i, z_hat, u_ff, e, F_load_f, F_load_hat, theta1_hat, theta2_hat
+    cdef public double theta3_hat, theta4_hat, u_delivered, win_count, win_volume, win_leak
+    cdef public double win_v_sum, win_branch, win_span, F_load, k_load
+
+cdef class Sample(LawVariables):
     cdef public double z_b, F_a
 
 cdef class Parameters(dict):
@@ -70,13 +74,17 @@ cdef void _learn(Sample S, Parameters P, s, double x, double p_L, double dt)
                v_max=cython.double, F_meas=cython.double, theta1=cython.double,
                theta2=cython.double, theta3=cython.double, theta4=cython.double,
                dt_last=cython.double, F_load_f=cython.double, u_delivered=cython.double,
-               win_volume=cython.double, win_branch=cython.double, kept=cython.bint)
+               win_volume=cython.double, win_branch=cython.double, kept=cython.bint,
+               record=cython.bint, R=LawVariables, k_load=cython.double)
 cpdef sample_update(s, p, double x_ref, double x, double p_L, double dt)
+
+cpdef default_path(s, p, double x_ref, double x, xdot, double p_L, double dt)
 
 @cython.locals(total=cython.double)
 cdef bint _finite(Sample S) except -1
 cdef _not_finite(Sample S)
 cdef bint _same(double a, double b)
 
+cdef void _copy(LawVariables dst, LawVariables src)
 cdef void _load(Sample S, dict st)
 cdef void _store(Sample S, dict st)

@@ -4,13 +4,15 @@ r"""One sample of the adaptive law's default path (:mod:`fmu_controller.adaptive
 The derivation is in :mod:`fmu_controller.adaptive` (steps 1-7). This module holds it in the form
 the compiled core types fully (``reference_model.pxd``): the parameters and the prefilter's
 matrices as attributes of one :class:`Parameters` object (C doubles compiled), the law's
-variables read from the container ``s`` once at the start of a sample and written back once at
-its end (:class:`Sample`, the same), and between the two no Python object at all. As Python it
-computes the same numbers in the same order: the pure-Python core and the compiled one agree to
-the last bit.
+variables copied from the container ``s`` at the start of a sample into a :class:`Sample` and
+back at its end when the sample is kept, and between the two no Python object at all. As
+Python it computes the same numbers in the same order: the pure-Python core and the compiled
+one agree to the last bit.
 
-The container's variables are its instance attributes (``vars(s)``): a ``SimpleNamespace``, or
-the controller slave, whose variables are plain instance attributes (``fmu_common.core``).
+The container is the controller FMU's slave, whose class derives from :class:`LawVariables`:
+the law's variables are then C fields of the slave itself, and the copies are C. Any other
+container (a ``SimpleNamespace``) holds them as instance attributes (``vars(s)``), read and
+written through its dictionary.
 """
 from __future__ import annotations
 
@@ -23,15 +25,12 @@ from fmu_controller.adaptive_full_state import learn_dead_zone
 # c_exp, c_expm1, c_log, c_tanh: C's in the compiled core (reference_model.pxd), math's here
 bind_c_math(globals())
 
-#: the law's variables a sample of the default path reads and writes, by :class:`Sample` field
-VARIABLES = {"r0": "x_d", "r1": "x_d_dot", "r2": "x_d_ddot", "r3": "x_d_dddot", "v": "v",
-             "v_last": "v_last", "x_last": "x_last", "p_L_last": "p_L_last",
-             "dt_last": "dt_last", "v_i": "v_i", "z_hat": "z_hat", "u_ff": "u_ff", "e": "e",
-             "F_load_f": "F_load_f", "F_load_hat": "F_load_hat", "theta1": "theta1_hat",
-             "theta2": "theta2_hat", "theta3": "theta3_hat", "theta4": "theta4_hat",
-             "u_delivered": "u_delivered", "win_count": "win_count",
-             "win_volume": "win_volume", "win_leak": "win_leak", "win_v_sum": "win_v_sum",
-             "win_branch": "win_branch", "win_span": "win_span"}
+#: the law's variables a sample of the default path reads and writes: the fields of
+#: :class:`LawVariables`, by their FMU names
+VARIABLES = ("x_d", "x_d_dot", "x_d_ddot", "x_d_dddot", "v", "v_last", "x_last", "p_L_last",
+             "dt_last", "v_i", "z_hat", "u_ff", "e", "F_load_f", "F_load_hat", "theta1_hat",
+             "theta2_hat", "theta3_hat", "theta4_hat", "u_delivered", "win_count", "win_volume",
+             "win_leak", "win_v_sum", "win_branch", "win_span")
 
 
 class Parameters(dict):
@@ -83,15 +82,33 @@ def _read_only():
     return TypeError("the law's Parameters are read-only: build new ones from a changed mapping")
 
 
-class Sample:
-    """The law's variables during one sample (:data:`VARIABLES`), and the feedforward's bristle
-    state ``z_b`` at ``t_b`` and friction ``F_a`` at ``t_a``."""
+class LawVariables:
+    """The law's variables of the default path (:data:`VARIABLES`) and its extra inputs
+    (``F_load``, ``k_load``) as fields: C doubles of one record when compiled
+    (``reference_model.pxd``).
+
+    The controller FMU's slave is one (its class derives from this one:
+    :class:`fmu_controller.controller_slave.AdaptiveSlave`), so that a sample reads and
+    writes its variables as C doubles, where attributes in the instance dictionary are a lookup
+    and a boxed float each; the FMI calls, the FMU state and every other reader see them as
+    attributes, as before. Any other container (a ``SimpleNamespace``) works too, through its
+    instance dictionary.
+
+    No ``__init__``: a slave's constructor passes its arguments along its classes (FMI 3's
+    adapter comes after this one), the core sets every variable, and compiled fields start at
+    0.0; a container derived from it sets every field, the extra inputs included
+    (:class:`Sample` sets those it uses)."""
+
+
+class Sample(LawVariables):
+    """The law's variables during one sample (a copy, stored when the sample is kept), and
+    the feedforward's bristle state ``z_b`` at ``t_b`` and friction ``F_a`` at ``t_a``."""
 
     def __init__(self):
-        self.r0 = self.r1 = self.r2 = self.r3 = self.v = self.v_last = 0.0
+        self.x_d = self.x_d_dot = self.x_d_ddot = self.x_d_dddot = self.v = self.v_last = 0.0
         self.x_last = self.p_L_last = self.dt_last = self.v_i = self.z_hat = self.u_ff = 0.0
         self.e = self.F_load_f = self.F_load_hat = self.u_delivered = 0.0
-        self.theta1 = self.theta2 = self.theta3 = self.theta4 = 0.0
+        self.theta1_hat = self.theta2_hat = self.theta3_hat = self.theta4_hat = 0.0
         self.win_count = self.win_volume = self.win_leak = self.win_v_sum = 0.0
         self.win_branch = self.win_span = self.z_b = self.F_a = 0.0
 
@@ -185,9 +202,9 @@ def _volume(P, x, p_L):
 
 def _branch(S, v):
     """1 if ``v`` is on the estimated right branch of the dead zone, -1 left, 0 inside."""
-    if v >= S.theta2 / S.theta1:
+    if v >= S.theta2_hat / S.theta1_hat:
         return 1.0
-    return -1.0 if v <= S.theta4 / S.theta3 else 0.0
+    return -1.0 if v <= S.theta4_hat / S.theta3_hat else 0.0
 
 
 def _restart_window(S, P, x, p_L):
@@ -219,30 +236,41 @@ def _learn(S, P, s, x, p_L, dt):
     if S.win_branch and P.Gamma_u > 0.0:
         v_mean = S.win_v_sum / span
         if S.win_branch > 0.0:
-            error = S.u_delivered - (S.theta1 * v_mean - S.theta2)
+            error = S.u_delivered - (S.theta1_hat * v_mean - S.theta2_hat)
         else:
-            error = S.u_delivered - (S.theta3 * v_mean - S.theta4)
+            error = S.u_delivered - (S.theta3_hat * v_mean - S.theta4_hat)
         if abs(error) > P.learn_dead_zone:
-            s.theta1_hat, s.theta2_hat, s.theta3_hat, s.theta4_hat = (S.theta1, S.theta2,
-                                                                      S.theta3, S.theta4)
+            s.theta1_hat, s.theta2_hat = S.theta1_hat, S.theta2_hat
+            s.theta3_hat, s.theta4_hat = S.theta3_hat, S.theta4_hat
             learn_dead_zone(s, P, v_mean, S.u_delivered, -math.expm1(-P.Gamma_u * span))
-            S.theta1, S.theta2, S.theta3, S.theta4 = (s.theta1_hat, s.theta2_hat,
-                                                      s.theta3_hat, s.theta4_hat)
+            S.theta1_hat, S.theta2_hat = s.theta1_hat, s.theta2_hat
+            S.theta3_hat, S.theta4_hat = s.theta3_hat, s.theta4_hat
     _restart_window(S, P, x, p_L)
 
 
 def sample_update(s, p, x_ref, x, p_L, dt):
     """The default path's sample at ``t`` (:func:`fmu_controller.adaptive.update` with
-    ``state_feedback = 0``; steps 1-7 of that module's docstring)."""
+    ``state_feedback = 0``; steps 1-7 of that module's docstring). ``s``: the controller's
+    variables, as a :class:`LawVariables` (the FMU's slave: copied in C) or any container
+    with instance attributes. All or nothing: returns the refusal of a sample whose result is
+    not finite (nothing of it written), else None."""
     P = parameters(p)
     if dt != P.sample_dt:
         _discretise(P, dt)
     S = P.sample
-    st = vars(s)
-    _load(S, st)
+    record = isinstance(s, LawVariables)
+    if record:   # the FMU's slave: its variables and extra inputs are C fields
+        R = s
+        _copy(S, R)
+        F_load, k_load = R.F_load, R.k_load
+    else:
+        st = vars(s)
+        _load(S, st)
+        # the extra inputs: absent in a bare container
+        F_load, k_load = st.get("F_load", 0.0), st.get("k_load", 0.0)
     # the estimates as they were: _learn's update writes them to s (learn_dead_zone); they and
     # the other variables that change once a window or less are stored only when they change
-    theta1, theta2, theta3, theta4 = S.theta1, S.theta2, S.theta3, S.theta4
+    theta1, theta2, theta3, theta4 = S.theta1_hat, S.theta2_hat, S.theta3_hat, S.theta4_hat
     dt_last, F_load_f, u_delivered = S.dt_last, S.F_load_f, S.u_delivered
     win_volume, win_branch = S.win_volume, S.win_branch
     kept = False
@@ -250,19 +278,17 @@ def sample_update(s, p, x_ref, x, p_L, dt):
         # this sample, and _learn's estimates, which it writes to s, are taken back
         if S.dt_last > 0.0:
             _learn(S, P, s, x, p_L, S.dt_last)
-        F_load = st.get("F_load", 0.0)   # the extra inputs: absent in a bare container
         if P.omega_L > 0.0:  # the load cell, smoothed (step 7)
             S.F_load_f += -c_expm1(-P.omega_L * dt) * (F_load - S.F_load_f)
         else:
             S.F_load_f = F_load
-        r0, r1, r2, r3 = S.r0, S.r1, S.r2, S.r3
-        u_ff = _feedforward(P, S, r0, r1, r2, r3, x_ref, S.z_hat, dt, S.F_load_f,
-                            st.get("k_load", 0.0))
+        r0, r1, r2, r3 = S.x_d, S.x_d_dot, S.x_d_ddot, S.x_d_dddot
+        u_ff = _feedforward(P, S, r0, r1, r2, r3, x_ref, S.z_hat, dt, S.F_load_f, k_load)
         eps = r0 - x
         u_d = u_ff + P.Kp * eps + S.v_i
         phi_r = 0.5 * (1.0 + c_tanh(u_ff / P.e0))
-        v = (phi_r * (u_d + S.theta2) / S.theta1
-             + (1.0 - phi_r) * (u_d + S.theta4) / S.theta3)
+        v = (phi_r * (u_d + S.theta2_hat) / S.theta1_hat
+             + (1.0 - phi_r) * (u_d + S.theta4_hat) / S.theta3_hat)
         v_max = P.v_max
         S.v_last = S.v
         S.v = -v_max if v < -v_max else v_max if v > v_max else v  # clip(), inline: per sample
@@ -274,18 +300,22 @@ def sample_update(s, p, x_ref, x, p_L, dt):
         S.u_ff, S.z_hat, S.e = u_ff, S.z_b, -eps
         S.x_last, S.p_L_last, S.dt_last = x, p_L, dt
         # the prefilter to t + dt, x_ref held (prefilter.advance)
-        S.r0 = _row(P.a00, P.a01, P.a02, P.a03, P.b0, r0, r1, r2, r3, x_ref)
-        S.r1 = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
-        S.r2 = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
-        S.r3 = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
+        S.x_d = _row(P.a00, P.a01, P.a02, P.a03, P.b0, r0, r1, r2, r3, x_ref)
+        S.x_d_dot = _row(P.a10, P.a11, P.a12, P.a13, P.b1, r0, r1, r2, r3, x_ref)
+        S.x_d_ddot = _row(P.a20, P.a21, P.a22, P.a23, P.b2, r0, r1, r2, r3, x_ref)
+        S.x_d_dddot = _row(P.a30, P.a31, P.a32, P.a33, P.b3, r0, r1, r2, r3, x_ref)
         if not _finite(S):
             return _not_finite(S)
+        if record:
+            _copy(s, S)   # 26 doubles, in C
+            kept = True
+            return None
         _store(S, st)
         kept = True
     finally:
         if not kept:
-            st["theta1_hat"], st["theta2_hat"] = theta1, theta2
-            st["theta3_hat"], st["theta4_hat"] = theta3, theta4
+            s.theta1_hat, s.theta2_hat = theta1, theta2
+            s.theta3_hat, s.theta4_hat = theta3, theta4
     # (theta*_hat: _learn's update has already written any change to s)
     if not _same(S.dt_last, dt_last):
         st["dt_last"] = S.dt_last
@@ -300,18 +330,26 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     return None
 
 
+def default_path(s, p, x_ref, x, xdot, p_L, dt):
+    """:func:`sample_update` with the signature of the laws' ``update`` (``xdot`` unused): what
+    the controller FMU's step calls on the default path (:func:`fmu_controller.adaptive.
+    update_for`), one call where ``adaptive.update`` adds a Python call and a lookup."""
+    return sample_update(s, p, x_ref, x, p_L, dt)
+
+
 def _same(a, b):
     """``a`` and ``b`` (finite) are the same double: equal, and zeros of the same sign."""
     return a == b and c_copysign(1.0, a) == c_copysign(1.0, b)
 
 
 def _finite(S):
-    """Whether every variable of the sample ``S`` (the fields of :data:`VARIABLES`) is finite:
-    their sum, field by field in C when compiled; the names only when it is not finite."""
-    total = (S.r0 + S.r1 + S.r2 + S.r3 + S.v + S.v_last + S.x_last + S.p_L_last + S.dt_last
-             + S.v_i + S.z_hat + S.u_ff + S.e + S.F_load_f + S.F_load_hat + S.theta1 + S.theta2
-             + S.theta3 + S.theta4 + S.u_delivered + S.win_count + S.win_volume + S.win_leak
-             + S.win_v_sum + S.win_branch + S.win_span)
+    """Whether every variable of the sample ``S`` (:data:`VARIABLES`) is finite: their sum,
+    field by field in C when compiled; the names only when it is not finite."""
+    total = (S.x_d + S.x_d_dot + S.x_d_ddot + S.x_d_dddot + S.v + S.v_last + S.x_last
+             + S.p_L_last + S.dt_last + S.v_i + S.z_hat + S.u_ff + S.e + S.F_load_f
+             + S.F_load_hat + S.theta1_hat + S.theta2_hat + S.theta3_hat + S.theta4_hat
+             + S.u_delivered + S.win_count + S.win_volume + S.win_leak + S.win_v_sum
+             + S.win_branch + S.win_span)
     if c_isfinite(total):
         return True
     return _not_finite(S) is None   # finite values whose sum overflows
@@ -320,25 +358,41 @@ def _finite(S):
 def _not_finite(S):
     """``"produced v = nan"`` for the first variable of ``S`` that is not finite (the command
     first, then the order of :data:`VARIABLES`), or None."""
-    for field in _CHECK_ORDER:
-        value = getattr(S, field)
+    for name in _CHECK_ORDER:
+        value = getattr(S, name)
         if not math.isfinite(value):
-            return f"produced {VARIABLES[field]} = {value!r}"
+            return f"produced {name} = {value!r}"
     return None
 
 
-#: the fields of :data:`VARIABLES` in the order :func:`_not_finite` names them
-_CHECK_ORDER = ("v",) + tuple(field for field in VARIABLES if field != "v")
+#: :data:`VARIABLES` in the order :func:`_not_finite` names them
+_CHECK_ORDER = ("v",) + tuple(name for name in VARIABLES if name != "v")
+
+
+def _copy(dst, src):
+    """Every field of the :class:`LawVariables` ``src`` onto ``dst`` (C doubles compiled)."""
+    dst.x_d, dst.x_d_dot, dst.x_d_ddot, dst.x_d_dddot = (src.x_d, src.x_d_dot, src.x_d_ddot,
+                                                         src.x_d_dddot)
+    dst.v, dst.v_last, dst.x_last, dst.p_L_last = src.v, src.v_last, src.x_last, src.p_L_last
+    dst.dt_last, dst.v_i, dst.z_hat, dst.u_ff = src.dt_last, src.v_i, src.z_hat, src.u_ff
+    dst.e, dst.F_load_f, dst.F_load_hat = src.e, src.F_load_f, src.F_load_hat
+    dst.theta1_hat, dst.theta2_hat = src.theta1_hat, src.theta2_hat
+    dst.theta3_hat, dst.theta4_hat = src.theta3_hat, src.theta4_hat
+    dst.u_delivered, dst.win_count, dst.win_volume = (src.u_delivered, src.win_count,
+                                                      src.win_volume)
+    dst.win_leak, dst.win_v_sum = src.win_leak, src.win_v_sum
+    dst.win_branch, dst.win_span = src.win_branch, src.win_span
 
 
 def _load(S, st):
     """The law's variables from the container's ``vars`` ``st`` (:data:`VARIABLES`)."""
-    S.r0, S.r1, S.r2, S.r3 = st["x_d"], st["x_d_dot"], st["x_d_ddot"], st["x_d_dddot"]
+    S.x_d, S.x_d_dot, S.x_d_ddot, S.x_d_dddot = (st["x_d"], st["x_d_dot"], st["x_d_ddot"],
+                                                 st["x_d_dddot"])
     S.v, S.v_last, S.x_last, S.p_L_last = st["v"], st["v_last"], st["x_last"], st["p_L_last"]
     S.dt_last, S.v_i, S.z_hat, S.u_ff = st["dt_last"], st["v_i"], st["z_hat"], st["u_ff"]
     S.e, S.F_load_f, S.F_load_hat = st["e"], st["F_load_f"], st["F_load_hat"]
-    S.theta1, S.theta2 = st["theta1_hat"], st["theta2_hat"]
-    S.theta3, S.theta4 = st["theta3_hat"], st["theta4_hat"]
+    S.theta1_hat, S.theta2_hat = st["theta1_hat"], st["theta2_hat"]
+    S.theta3_hat, S.theta4_hat = st["theta3_hat"], st["theta4_hat"]
     S.u_delivered, S.win_count, S.win_volume = st["u_delivered"], st["win_count"], st["win_volume"]
     S.win_leak, S.win_v_sum = st["win_leak"], st["win_v_sum"]
     S.win_branch, S.win_span = st["win_branch"], st["win_span"]
@@ -349,7 +403,8 @@ def _store(S, st):
     of :data:`VARIABLES` (the window's volume, branch and delivered command, ``dt_last``,
     ``F_load_f``; the estimates, which ``_learn`` writes itself) only when they changed
     (:func:`sample_update`)."""
-    st["x_d"], st["x_d_dot"], st["x_d_ddot"], st["x_d_dddot"] = S.r0, S.r1, S.r2, S.r3
+    st["x_d"], st["x_d_dot"], st["x_d_ddot"], st["x_d_dddot"] = (S.x_d, S.x_d_dot, S.x_d_ddot,
+                                                                 S.x_d_dddot)
     st["v"], st["v_last"], st["x_last"], st["p_L_last"] = S.v, S.v_last, S.x_last, S.p_L_last
     st["v_i"], st["z_hat"], st["u_ff"] = S.v_i, S.z_hat, S.u_ff
     st["e"], st["F_load_hat"] = S.e, S.F_load_hat

@@ -7,9 +7,10 @@ parameters default to ideal sensors: then ``x_m``, ``xdot_m``, ``p_L_m`` equal `
 the plant, not an FMU of their own: an FMU between plant and controller would add one more sample
 of delay in every Jacobi master, and one more FMU pair of overhead.
 """
-from fmu_common.slave import GuardedSlave as Fmi2Slave  # the binary looks for "(Fmi2Slave):"
 from fmu_common.variables import Var
 from fmu_plant import physics, sensors
+# the binary looks for "(Fmi2Slave):"; the slave is also the record of the plant's variables
+from fmu_plant.plant_slave import PlantSlave as Fmi2Slave
 
 
 class AgcPlant(Fmi2Slave):
@@ -59,7 +60,7 @@ class AgcPlant(Fmi2Slave):
     # All or nothing: the physics' results (checked finite) are held in the Plant, the sensors
     # sample the new state (written only when finite), then the state is written; a refusal at
     # either leaves every variable as it was. A compiled function bound as the method.
-    step = physics.slave_step
+    step = sensors.measured_step
 
     def _publish(self, state):
         # the order of physics.OUTPUT_NAMES

@@ -1,6 +1,7 @@
 # Cython types for fmu_plant/physics.py (an "augmenting .pxd": the .py stays plain Python and
-# the fallback). Only the hot path is typed: the parameters a step reads as C doubles of the
-# Plant object, _integrate() (the RK4 loop with its step control, on C doubles, results in the
+# the fallback). Only the hot path is typed: the plant's variables as C doubles of a
+# PlantVariables record (the plant FMU's slave is one), the parameters a step reads as C doubles
+# of the Plant object, _integrate() (the RK4 loop with its step control, on C doubles, results in the
 # Plant's end_* fields), advance() and step() around it, and the helpers they call. If a name below no longer matches
 # physics.py, the module fails to compile and is bundled as Python with a warning from
 # `agc-cosim build` (orchestrator/compile_core.py): update this file then.
@@ -12,11 +13,14 @@
 # same quotients t_left / n_left and the same n_left == 1 tests). tries is bounded by
 # MAX_SUBSTEPS + 1.
 import cython
-from libc.math cimport exp as c_exp, sqrt as c_sqrt, isfinite as c_isfinite
+from libc.math cimport exp as c_exp, sqrt as c_sqrt, isfinite as c_isfinite, ceil as c_ceil
+
+cdef class PlantVariables:
+    cdef public double x, xdot, p_L, z, F_f, u, q_L, v, F_load, k_load, x_load
 
 cdef class Plant(dict):
     cdef readonly double V_t, A_c, m_c, C_t, beta_e, K_m, D_p, sigma0, sigma1, sigma2, F_c
-    cdef readonly double F_s, v_s, stribeck_exponent, m_r, m_l, b_r, b_l, max_substep
+    cdef readonly double F_s, v_s, stribeck_exponent, m_r, m_l, b_r, b_l, max_substep, r_cap
     cdef public double end_x, end_xdot, end_p_L, end_z, end_F_f, end_u, end_q_L
 
 cpdef Plant plant(params)
@@ -28,11 +32,15 @@ cpdef tuple advance(x, u, double dt, params)
 
 @cython.locals(P=Plant, refusal=object)
 cpdef step(s, double dt, params, measure=*)
-cpdef slave_step(s, current_time, double step_size)
-@cython.locals(P=Plant, dz_u=cython.double, total=cython.double, value=cython.double)
+@cython.locals(P=Plant, R=PlantVariables, x=cython.double, xdot=cython.double,
+               p_L=cython.double, z=cython.double, v=cython.double, F_load=cython.double,
+               k_load=cython.double, x_load=cython.double, dz_u=cython.double,
+               total=cython.double, value=cython.double)
 cpdef integrate(s, double dt, params)
-@cython.locals(P=Plant)
+@cython.locals(P=Plant, R=PlantVariables)
 cpdef commit(s, params)
+
+cdef double _ceil(double q) except? -1.0
 
 @cython.locals(A_c=cython.double, m_c=cython.double, C_t=cython.double,
                sigma0=cython.double, sigma1=cython.double, sigma2=cython.double,
@@ -42,7 +50,6 @@ cpdef commit(s, params)
                n_left=cython.double, h_plan=cython.double, t_left=cython.double,
                tries=cython.Py_ssize_t, replan=cython.bint, max_substeps=cython.Py_ssize_t,
                bristle_limit=cython.double, bristle_step=cython.double,
-               zero_above=cython.double,
                w=cython.double, a=cython.double, r=cython.double, acc=cython.double,
                h=cython.double, a_limit=cython.double, h2=cython.double, h6=cython.double,
                zz=cython.double, pp=cython.double, x2=cython.double, x3=cython.double,

@@ -61,7 +61,8 @@ import math
 from fmu_common.floats import EXP_ZERO_ABOVE, bind_c_math, exp_neg_power
 from fmu_common.variables import Var, check_parameters, defaults
 
-# c_exp, c_sqrt, c_isfinite: C's in the compiled core (physics.pxd), math's here (same bits)
+# c_exp, c_sqrt, c_isfinite, c_ceil: C's in the compiled core (physics.pxd), math's here
+# (the same bits; C's ceil returns a double where math's returns the same integer)
 bind_c_math(globals())
 
 #: Plant parameters: name, unit, default, description, physical domain (INTERFACE.md).
@@ -111,6 +112,23 @@ def load_inputs(u):
     return u[0], u[1], 0.0, 0.0
 
 
+class PlantVariables:
+    """The plant's variables a step reads and writes (its inputs :data:`INPUT_NAMES`, its state
+    and outputs :data:`OUTPUT_NAMES`) as fields: C doubles of one record when compiled
+    (``physics.pxd``).
+
+    The plant FMU's slave is one (its class derives from
+    :class:`fmu_plant.sensors.MeasuredPlant`, which derives from this one), so that
+    :func:`integrate` and :func:`commit` read and write them as C doubles, where
+    attributes in the instance dictionary are a lookup and a boxed float each; the FMI calls,
+    the FMU state and every other reader see them as attributes, as before. Any other
+    container (a ``SimpleNamespace``) works too, through its attributes.
+
+    No ``__init__``: a slave's constructor passes its arguments along its classes (FMI 3's
+    adapter comes after this one), the core sets every variable, and compiled fields start at
+    0.0; a container sets the fields it uses."""
+
+
 #: the parameters :func:`advance` and :func:`step` read, held by :class:`Plant` as attributes
 STEP_PARAMETERS = ("V_t", "A_c", "m_c", "C_t", "beta_e", "K_m", "D_p", "sigma0", "sigma1",
                    "sigma2", "F_c", "F_s", "v_s", "stribeck_exponent", "m_r", "m_l", "b_r",
@@ -139,6 +157,10 @@ class Plant(dict):
         self.m_r, self.m_l, self.b_r, self.b_l = (params["m_r"], params["m_l"], params["b_r"],
                                                   params["b_l"])
         self.max_substep = params["max_substep"]
+        # |w / v_s| is capped where exp(-|w/v_s|^n) is already 0: the power can then not
+        # overflow (_integrate; once per parameter set, not per step)
+        self.r_cap = (EXP_ZERO_ABOVE ** (1.0 / self.stribeck_exponent)
+                      if self.stribeck_exponent > 1.0 else math.inf)
         self.end_x = self.end_xdot = self.end_p_L = self.end_z = 0.0
         self.end_F_f = self.end_u = self.end_q_L = 0.0
 
@@ -429,14 +451,6 @@ def step(s, dt, params, measure=None):
     return refusal
 
 
-def slave_step(s, current_time, step_size):
-    """The plant FMU's step (bound as ``AgcPlant.step``) on its slave ``s``: :func:`step` on
-    its :class:`Plant` ``s.params`` with its sensors' sample (``s._sensors``,
-    :class:`fmu_plant.sensors.Sensors`), all or nothing. A compiled function, where a method
-    of the FMU's script would run as Python."""
-    return step(s, step_size, s.params, s._sensors.measure)
-
-
 #: the plant's results in the order of the FMU's outputs (the first non-finite one is named)
 RESULT_NAMES = ("x", "xdot", "p_L", "F_f", "z", "u", "q_L")
 
@@ -450,11 +464,18 @@ def integrate(s, dt, params):
     Returns why the step is refused (:class:`StepRefused`, or the first result in the order of
     :data:`RESULT_NAMES` that is not finite: ``"produced p_L = inf"``), or None."""
     P = plant(params)
+    if isinstance(s, PlantVariables):  # the FMU's slave: its state and inputs in C
+        R = s
+        x, xdot, p_L, z = R.x, R.xdot, R.p_L, R.z
+        v, F_load, k_load, x_load = R.v, R.F_load, R.k_load, R.x_load
+    else:
+        x, xdot, p_L, z = s.x, s.xdot, s.p_L, s.z
+        v, F_load, k_load, x_load = s.v, s.F_load, s.k_load, s.x_load
     try:
-        _integrate(P, s.x, s.xdot, s.p_L, s.z, s.v, s.F_load, s.k_load, s.x_load, dt)
+        _integrate(P, x, xdot, p_L, z, v, F_load, k_load, x_load, dt)
     except StepRefused as refusal:
         return str(refusal)
-    dz_u = dead_zone(s.v, P.m_r, P.m_l, P.b_r, P.b_l)
+    dz_u = dead_zone(v, P.m_r, P.m_l, P.b_r, P.b_l)
     P.end_F_f, P.end_u, P.end_q_L = _friction(P, P.end_xdot, P.end_z), dz_u, P.D_p * P.K_m * dz_u
     total = P.end_x + P.end_xdot + P.end_p_L + P.end_F_f + P.end_z + P.end_u + P.end_q_L
     if c_isfinite(total):  # else a NaN or inf somewhere, or finite values whose sum overflows
@@ -470,8 +491,21 @@ def commit(s, params):
     """Write the results of the last :func:`integrate` with the :class:`Plant` ``params`` to
     the container ``s``."""
     P = plant(params)
+    if isinstance(s, PlantVariables):  # the FMU's slave: its state in C
+        R = s
+        R.x, R.xdot, R.p_L, R.z = P.end_x, P.end_xdot, P.end_p_L, P.end_z
+        R.F_f, R.u, R.q_L = P.end_F_f, P.end_u, P.end_q_L
+        return
     s.x, s.xdot, s.p_L, s.z = P.end_x, P.end_xdot, P.end_p_L, P.end_z
     s.F_f, s.u, s.q_L = P.end_F_f, P.end_u, P.end_q_L
+
+
+def _ceil(q):
+    """``ceil(q)``: C's for a finite ``q`` when compiled, else ``math.ceil``, which raises on
+    inf and NaN as the pure core does (C's would return them)."""
+    if c_isfinite(q):
+        return c_ceil(q)
+    return math.ceil(q)
 
 
 def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):
@@ -483,9 +517,7 @@ def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):
     F_c, dF = P.F_c, P.F_s - P.F_c
     inv_vs, expo = 1.0 / P.v_s, P.stribeck_exponent
     # locals: C types when compiled
-    max_substeps, bristle_limit, zero_above = MAX_SUBSTEPS, BRISTLE_LIMIT, EXP_ZERO_ABOVE
-    # |w / v_s| is capped where exp(-|w/v_s|^n) is already 0: the power can then not overflow
-    r_cap = zero_above ** (1.0 / expo) if expo > 1.0 else math.inf
+    max_substeps, bristle_limit, r_cap = MAX_SUBSTEPS, BRISTLE_LIMIT, P.r_cap
     k_p = 4.0 * P.beta_e / P.V_t
     q_L = P.D_p * P.K_m * dead_zone(v, P.m_r, P.m_l, P.b_r, P.b_l)
     h_cap = _largest_substep(P, k_load)
@@ -500,8 +532,7 @@ def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):
     s_b = sigma0 / F_c              # a <= s_b |xdot|: g never falls below F_c / sigma0
     bristle_step = BRISTLE_STEP
     b_step = bristle_step / s_b     # a h <= BRISTLE_STEP  <=>  h (|xdot| + |xddot| h) <= b_step
-    ceil = math.ceil  # (raises on inf and NaN, as the pure core does: not C's ceil)
-    n_left = ceil(dt / h_cap * (1.0 - 1e-12))
+    n_left = _ceil(dt / h_cap * (1.0 - 1e-12))
     h_plan, t_left, tries, replan = dt / n_left, dt, 0, False
 
     while t_left > 0.0:
@@ -519,7 +550,7 @@ def _integrate(P, x_c, xdot, p_L, z, v, F_load, k_load, x_load, dt):
             h = h_cap
             if h * (a + acc * h) > b_step:
                 h = 2.0 * b_step / (a + c_sqrt(a * a + 4.0 * acc * b_step))
-            n_left = ceil(t_left / h * (1.0 - 1e-12))
+            n_left = _ceil(t_left / h * (1.0 - 1e-12))
             h = h_plan = t_left / n_left
             replan = h_plan < h_cap * (1.0 - 1e-9)
         elif n_left == 1:

@@ -65,6 +65,7 @@ from __future__ import annotations
 import math
 
 from fmu_common.variables import Var, check_parameters
+from fmu_plant.physics import PlantVariables, commit, integrate
 
 PARAMETERS = (
     Var("x_quantum", "m", 0.0, "Position encoder resolution (0: ideal, no quantisation)",
@@ -98,6 +99,20 @@ OUTPUTS = (
                               "(= xdot with an ideal encoder)"),
     Var("p_L_m", "Pa", 0.0, "Measured load pressure (= p_L with ideal sensors)"),
 )
+
+
+
+class MeasuredPlant(PlantVariables):
+    """The plant FMU's variables as fields of one record (C doubles when compiled:
+    ``sensors.pxd``): the plant's (:class:`fmu_plant.physics.PlantVariables`) and the
+    measurement's (:data:`STATES`, :data:`OUTPUTS`). The plant FMU's slave derives from it
+    (:class:`fmu_plant.plant_slave.PlantSlave`); its inputs stay in the instance dictionary.
+    No ``__init__``, as :class:`~fmu_plant.physics.PlantVariables`."""
+
+
+#: The class a container of the plant's and the sensors' variables may derive from (their C
+#: fields, compiled), as the plant FMU's slave does.
+RECORD = MeasuredPlant
 
 #: Shortest time between two samples of non-ideal sensors [s]: a communication point closer to
 #: the last sample holds it (module docstring). A constant of the measurement model, not a
@@ -182,6 +197,24 @@ class Sensors:
         return None
 
 
+def measured_step(s, current_time, step_size):
+    """The plant FMU's step (bound as ``AgcPlant.step``) on its slave ``s``, all or nothing:
+    the physics' step on its :class:`~fmu_plant.physics.Plant` ``s.params``
+    (:func:`fmu_plant.physics.integrate`, nothing written), the sample of the new state by its
+    sensors ``s._sensors`` (:meth:`Sensors.measure`, written only when finite), then the state
+    written (:func:`fmu_plant.physics.commit`); a refusal at either leaves every variable as it
+    was. :func:`fmu_plant.physics.step` with ``measure``, as one compiled function whose calls
+    are C calls (no Python call with boxed arguments), bound as the method."""
+    P = s.params
+    refusal = integrate(s, step_size, P)
+    if refusal is None:
+        S = s._sensors
+        refusal = S.measure(s, P.end_x, P.end_xdot, P.end_p_L, step_size)
+    if refusal is None:
+        commit(s, P)
+    return refusal
+
+
 def sensors_of(p) -> Sensors:
     """``p`` as :class:`Sensors` (itself when it is one)."""
     return p if type(p) is Sensors else Sensors(p)
@@ -204,7 +237,11 @@ def _publish(s, delay, x, xdot, p_L):
     """Push the raw sample ``(x, xdot, p_L)`` into the delay line of ``delay`` samples; outputs
     the delayed one."""
     if delay == 0.0:
-        s.x_m, s.xdot_m, s.p_L_m = x, xdot, p_L
+        if isinstance(s, MeasuredPlant):  # the FMU's slave: its outputs in C
+            R = s
+            R.x_m, R.xdot_m, R.p_L_m = x, xdot, p_L
+        else:
+            s.x_m, s.xdot_m, s.p_L_m = x, xdot, p_L
         return
     out = (s.x_m_d1, s.xdot_m_d1, s.p_L_m_d1) if delay == 1.0 else \
         (s.x_m_d2, s.xdot_m_d2, s.p_L_m_d2)

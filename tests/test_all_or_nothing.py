@@ -150,11 +150,28 @@ def test_a_subclass_with_its_own_step_is_checked_by_the_core():
     assert not started(OwnLaw)[0]._checks_own_results
 
 
+def namespace_samples(steps: int = 300):
+    """The adaptive law's variables after each sample on a plain namespace (the FMU's slave
+    is a record of them, copied whole: tests/test_records.py), learning every 5 samples."""
+    p = reference_model.Parameters(dict(defaults(adaptive.PARAMETERS), learn_window=5.0))
+    names = {r.name: r.start for r in adaptive.STATES + adaptive.OUTPUTS + adaptive.EXTRA_INPUTS}
+    s = SimpleNamespace(**names, v=0.0, x_d=0.0, e=0.0)
+    adaptive.reset(s, p, 0.0, 0.0, 0.0, 0.0)
+    rows, x = [], 0.0
+    for k in range(steps):
+        assert adaptive.update(s, p, 5e-4, x, 0.0, 1e5 * math.cos(k / 11.0), DT) is None
+        x += 2e-7 * math.sin(k / 7.0)
+        rows.append(dict(vars(s)))
+    return rows
+
+
 def test_storing_every_variable_at_every_sample_gives_the_same_trajectory(monkeypatch):
-    # the law stores its once-a-window variables only when they change: as if it stored all
-    checked = loop(checked=True)
-    monkeypatch.setattr(reference_model, "_same", lambda a, b: False)
-    assert loop(checked=True) == checked
+    # on a namespace the law stores its once-a-window variables only when they change: as if
+    # it stored all
+    stored = namespace_samples()
+    compared = []
+    monkeypatch.setattr(reference_model, "_same", lambda a, b: compared.append(1) or False)
+    assert namespace_samples() == stored and compared
 
 
 def learning_container():

@@ -217,15 +217,20 @@ def test_a_stale_pxd_falls_back_to_python_with_a_warning(tmp_path):
         files = core.project_files("Stale", [package],
                                    [ROOT / script for script, _ in build.FMUS.values()])
         warnings = core.warnings("Stale")
-        # the package's other modules (sensors, stand, ...) stay compiled
-        assert core.summary("Stale").endswith("pure Python: fmu_plant.physics)")
+        # sensors, whose record derives from physics' C type, goes with it; the package's
+        # other modules (mill_sensors, which imports sensors, stand, ...) stay compiled
+        assert core.summary("Stale").endswith(
+            "pure Python: fmu_plant.physics, fmu_plant.sensors)"), core.summary("Stale")
         bundled = {f.name for f in files[0].iterdir()}
-    assert len(warnings) == 1 and warnings[0].startswith(
+    assert len(warnings) == 2 and warnings[0].startswith(
         "fmu_plant.physics stays pure Python: compilation failed: ")
     assert "fmu_plant/physics.py:" in warnings[0]  # where, as Cython says it
     assert warnings[0].endswith("(is fmu_plant/physics.pxd up to date with physics.py?)")
-    assert "physics.py" in bundled
-    assert not [n for n in bundled if n.startswith("physics") and n.endswith(".so")]
+    assert warnings[1].startswith("fmu_plant.sensors stays pure Python: compiled module did "
+                                  "not import: ") and "PlantVariables" in warnings[1]
+    assert "physics.py" in bundled and "sensors.py" in bundled
+    assert not [n for n in bundled if n.startswith(("physics", "sensors")) and n.endswith(".so")]
+    assert [n for n in bundled if n.startswith("mill_sensors") and n.endswith(".so")]
 
 
 @pytest.fixture

@@ -11,6 +11,7 @@ from fmu_common.core import SlaveCore, is_adapter, model_of
 from fmu_common.fmi3 import Fmi3Slave
 from fmu_common.slave import GuardedSlave
 from fmu_common.variables import Var
+from fmu_plant.sensors import MeasuredPlant
 from fmu_controller.pid_fmu import PidController
 from fmu_plant.agc_plant_fmu import AgcPlant
 
@@ -30,7 +31,10 @@ def test_adapters_are_marked_and_models_are_not():
 
 def test_model_of_drops_the_fmi2_adapter_and_keeps_the_model():
     model = model_of(AgcPlant)
-    assert model.__name__ == "AgcPlantModel" and model.__mro__[1] is SlaveCore
+    # AgcPlant derives from PlantSlave, GuardedSlave on the record of the plant's variables:
+    # rebuilt on SlaveCore, the record (not a slave class) kept
+    assert model.__name__ == "AgcPlantModel" and model.__mro__[1].__name__ == "PlantSlave"
+    assert model.__mro__[1].__bases__ == (SlaveCore, MeasuredPlant)
     assert GuardedSlave not in model.__mro__
     assert model.INPUTS == AgcPlant.INPUTS and model.description == AgcPlant.description
     assert model.step.__code__ is AgcPlant.step.__code__  # the same code, not a copy

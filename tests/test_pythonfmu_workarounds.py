@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pythonfmu
+import pytest
 
 from conftest import require_fmu
 from fmu_common import pythonfmu_workarounds as w
@@ -60,4 +61,29 @@ def test_a_loaded_fmu_library_is_pinned_once(fmu_dir):
         assert (library, inode) in w._PINNED
         assert w.pin_interpreter_state(str(Path(harness.unzipdir) / "resources")) == ""
     finally:
+        harness.close()
+
+
+def test_a_pinned_library_is_recognised_without_reading_the_memory_map(fmu_dir, monkeypatch):
+    from orchestrator.master.isolation import modules_of
+
+    harness = Harness(require_fmu(fmu_dir, "AgcPlant"), "pinned-again")
+    w = modules_of(harness.unzipdir)["fmu_common.pythonfmu_workarounds"]  # the FMU's own copy
+    resources = str(Path(harness.unzipdir) / "resources")
+    try:
+        binaries = str(Path(harness.unzipdir).resolve() / "binaries") + "/"
+        library, inode = w._PINNED_FROM[binaries]
+        assert (library, inode) in w._PINNED
+
+        def no_scan(prefix):
+            raise AssertionError("read /proc/self/maps for a library pinned before")
+
+        monkeypatch.setattr(w, "_mapped_library", no_scan)
+        assert w.pin_interpreter_state(resources) == ""   # every later instance, every reset
+        # a replaced file (another inode) is looked up again
+        w._PINNED_FROM[binaries] = (library, inode + 1)
+        with pytest.raises(AssertionError, match="pinned before"):
+            w.pin_interpreter_state(resources)
+    finally:
+        w._PINNED_FROM[binaries] = (library, inode)
         harness.close()

@@ -54,7 +54,7 @@ COMPILED_ONLY = {"fmu_common": ("calls.py", "core.py", "delay.py", "floats.py")}
 #: FMU's version-neutral model from its FMI 2.0 class (fmu_common.core.model_of) by rebinding
 #: the zero-argument ``super()`` of its methods, and a compiled method has no such cell
 #: ("super(type, obj): obj must be an instance or subtype of type"). They are glue, not hot.
-SLAVE_MODULES = ("controller_slave.py",)
+SLAVE_MODULES = ("controller_slave.py", "plant_slave.py")
 #: Cython directives: Python semantics kept (a division by zero raises, integers are inferred
 #: only where safe); ``cpow``: ``**`` of C doubles is C ``pow``, which CPython's float power
 #: calls too (without it Cython 3 takes a complex power, which rounds differently; a negative
@@ -266,9 +266,30 @@ def _compile_batch(batch: list[tuple[Path, StagedPackage, Path]]) -> None:
         entry.compiled[name] = extension.name
     shutil.rmtree(work, ignore_errors=True)
     for entry in {id(entry): entry for _, entry, _ in batch if entry.compiled}.values():
-        for name, error in _import_check(entry).items():  # each package beside the sources
-            (entry.path / entry.compiled.pop(name)).unlink()
-            entry.fallback[name] = f"compiled module did not import: {error}"
+        _keep_what_imports(entry)
+
+
+def _keep_what_imports(entry: StagedPackage) -> None:
+    """Drop from ``entry`` each compiled module that does not import (its ``.py`` is
+    bundled instead, the error recorded). A module that failed only because it imports one
+    that failed (``mill_sensors`` imports ``sensors``, whose record derives from a C type of a
+    ``physics`` that did not compile) is checked again on its own once those are Python, and
+    kept when it imports then."""
+    failed = _import_check(entry, list(entry.compiled))  # each package beside the sources
+    if not failed:
+        return
+    aside = Path(tempfile.mkdtemp(prefix="aside-", dir=_CACHE_DIR[0].name))
+    for name in failed:
+        shutil.move(entry.path / entry.compiled[name], aside / entry.compiled[name])
+    for name, error in failed.items():
+        extension = entry.compiled[name]
+        shutil.move(aside / extension, entry.path / extension)
+        error = _import_check(entry, [name]).get(name)
+        if error is None:
+            continue
+        (entry.path / entry.compiled.pop(name)).unlink()
+        entry.fallback[name] = f"compiled module did not import: {error}"
+    shutil.rmtree(aside, ignore_errors=True)
 
 
 def _run_compiler(work: Path, names: list[str]) -> dict:
@@ -347,9 +368,10 @@ def _first_error(output: str) -> str:
     return (lines[-1] if lines else "no output")[:300]
 
 
-def _import_check(entry: StagedPackage) -> dict:
-    """``{module: error}`` for each compiled module of ``entry`` that does not import from the
-    bundle in a fresh interpreter (or imports its ``.py`` instead), else ``{}``."""
+def _import_check(entry: StagedPackage, names: list) -> dict:
+    """``{module: error}`` for each of the compiled modules ``names`` of ``entry`` that does
+    not import from the bundle in a fresh interpreter (or imports its ``.py`` instead), else
+    ``{}``."""
     root = str(entry.path.parent)
     project = str(Path(__file__).resolve().parents[2])
     code = ("import importlib, json, sys\n"
@@ -363,9 +385,9 @@ def _import_check(entry: StagedPackage) -> dict:
             "        bad[name] = f'{type(e).__name__}: {e}'.splitlines()[0]\n"
             "print(json.dumps(bad))\n")
     with tempfile.TemporaryDirectory() as cwd:  # not the project folder: its packages first
-        run = subprocess.run([sys.executable, "-c", code, root, project, *entry.compiled],
+        run = subprocess.run([sys.executable, "-c", code, root, project, *names],
                              capture_output=True, text=True, timeout=TIMEOUT, cwd=cwd)
     try:
         return json.loads(run.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
-        return {name: _first_error(run.stderr) for name in entry.compiled}
+        return {name: _first_error(run.stderr) for name in names}

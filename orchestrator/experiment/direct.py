@@ -41,6 +41,26 @@ COLUMNS = ("time", "x", "xdot", "p_L", "z", "F_f", "u", "v", "x_d", "e", "x_m", 
 COUPLINGS = ("gauss-seidel", "plant-first", "jacobi")
 
 
+_CONTAINERS: dict = {}
+
+
+def container(model, values):
+    """A container of the variables of ``model`` (a law, or the sensor model) holding ``values``
+    ({name: value}): an instance of a class derived from the model's record (``model.RECORD``,
+    its variables as C fields when compiled) where it has one, as the FMUs' slaves are, else a
+    ``SimpleNamespace``."""
+    record = getattr(model, "RECORD", None)
+    if record is None:
+        return SimpleNamespace(**values)
+    kind = _CONTAINERS.get(record)
+    if kind is None:  # a class of its own: a record has no instance dict for the other names
+        kind = _CONTAINERS[record] = type(f"{record.__name__}Container", (record,), {})
+    s = kind()
+    for name, value in values.items():
+        setattr(s, name, value)
+    return s
+
+
 def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end=3.0,
              plant_start=None, x_ref0=None, delay=0, coupling=None, sensors=None):
     """Simulate the sampled closed loop of ``law`` on the plant.
@@ -108,11 +128,11 @@ def simulate(law, ctrl_params, plant_params, x_ref_fn, F_load_fn, dt=1e-3, t_end
     estimates = operator.attrgetter(*names) if len(names) > 1 else \
         (lambda s: tuple(getattr(s, name) for name in names))
 
-    m = SimpleNamespace(**{spec.name: spec.start for spec in sensor_model.STATES
-                           + sensor_model.OUTPUTS})
+    m = container(sensor_model, {spec.name: spec.start for spec in sensor_model.STATES
+                                 + sensor_model.OUTPUTS})
     sensor_model.reset(m, ps, state[0], state[1], state[2])
-    s = SimpleNamespace(**{spec.name: spec.start for spec in law.STATES + law.OUTPUTS
-                           + tuple(getattr(law, "EXTRA_INPUTS", ()))})
+    s = container(law, {spec.name: spec.start for spec in law.STATES + law.OUTPUTS
+                        + tuple(getattr(law, "EXTRA_INPUTS", ()))})
     law.reset(s, p, state[0] if x_ref0 is None else x_ref0, m.x_m, m.xdot_m, m.p_L_m)
     # the sensors' sample with their parameters typed once, as the plant FMU does
     advance, update, measure = physics.advance, law.update, sensor_model.Sensors(ps).measure
