@@ -122,7 +122,8 @@ class SlaveCore:
             for spec in specs:
                 if spec.name in self.__dict__ or (hasattr(type(self), spec.name)
                                                   and spec.name not in self._record):
-                    # (a class attribute too: the hot paths read variables from __dict__)
+                    # (a class attribute too: the hot paths read variables from __dict__,
+                    # but for the fields of a record)
                     raise ValueError(f"variable name {spec.name!r} clashes with an attribute")
                 setattr(self, spec.name, float(spec.start))
                 var = self._make_variable(spec, kind)

@@ -4,7 +4,7 @@
 # of the Plant object, _integrate() (the RK4 loop with its step control, on C doubles, results in the
 # Plant's end_* fields), advance() and step() around it, and the helpers they call. If a name below no longer matches
 # physics.py, the module fails to compile and is bundled as Python with a warning from
-# `agc-cosim build` (orchestrator/compile_core.py): update this file then.
+# `agc-cosim build` (orchestrator/build/compile_core.py): update this file then.
 #
 # Bit-exact with the .py (no cdivision, no fast-math; `**` of two doubles is C pow by the cpow
 # directive, as CPython's float power). n_left is a double, not a C integer: it holds

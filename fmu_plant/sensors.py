@@ -106,8 +106,8 @@ class MeasuredPlant(PlantVariables):
     """The plant FMU's variables as fields of one record (C doubles when compiled:
     ``sensors.pxd``): the plant's (:class:`fmu_plant.physics.PlantVariables`) and the
     measurement's (:data:`STATES`, :data:`OUTPUTS`). The plant FMU's slave derives from it
-    (:class:`fmu_plant.plant_slave.PlantSlave`); its inputs stay in the instance dictionary.
-    No ``__init__``, as :class:`~fmu_plant.physics.PlantVariables`."""
+    (:class:`fmu_plant.plant_slave.PlantSlave`); its parameters stay in the instance
+    dictionary. No ``__init__``, as :class:`~fmu_plant.physics.PlantVariables`."""
 
 
 #: The class a container of the plant's and the sensors' variables may derive from (their C

@@ -118,8 +118,9 @@ def test_a_law_result_that_is_not_finite_refuses_the_sample_and_keeps_the_last_g
     assert any("produced v = nan" in m for m in errors(ctrl)), errors(ctrl)
 
 
-def test_a_refused_sample_takes_back_the_dead_band_update_of_its_window(monkeypatch):
-    s, p, x = learning_container()
+@pytest.mark.parametrize("kind", ["namespace", "record"])
+def test_a_refused_sample_takes_back_the_dead_band_update_of_its_window(monkeypatch, kind):
+    s, p, x = learning_container(kind)
     before = dict(vars(s))
     moved = []
 
@@ -174,13 +175,21 @@ def test_storing_every_variable_at_every_sample_gives_the_same_trajectory(monkey
     assert namespace_samples() == stored and compared
 
 
-def learning_container():
+def learning_container(kind="namespace"):
     """A container of the adaptive law 40 samples into a move, every sample a learning window
-    whose error updates the estimates (learn_window = 1, no dead zone)."""
+    whose error updates the estimates (learn_window = 1, no dead zone): a plain namespace, or
+    (``kind="record"``) derived from the law's record, as the FMU's slave is (its own path of
+    the sample)."""
     p = reference_model.Parameters(dict(defaults(adaptive.PARAMETERS), learn_window=1.0,
                                         learn_dead_zone=0.0))
     names = {r.name: r.start for r in adaptive.STATES + adaptive.OUTPUTS + adaptive.EXTRA_INPUTS}
-    s = SimpleNamespace(**names, v=0.0, x_d=0.0, e=0.0)
+    names.update(v=0.0, x_d=0.0, e=0.0)
+    if kind == "record":
+        s = type("Container", (adaptive.RECORD,), {})()
+        for name, value in names.items():
+            setattr(s, name, value)
+    else:
+        s = SimpleNamespace(**names)
     adaptive.reset(s, p, 0.0, 0.0, 0.0, 0.0)
     x = 0.0
     for k in range(40):
@@ -189,8 +198,9 @@ def learning_container():
     return s, p, x
 
 
-def test_an_exception_after_the_dead_band_update_takes_it_back(monkeypatch):
-    s, p, x = learning_container()
+@pytest.mark.parametrize("kind", ["namespace", "record"])
+def test_an_exception_after_the_dead_band_update_takes_it_back(monkeypatch, kind):
+    s, p, x = learning_container(kind)
     before = dict(vars(s))
     original, moved = reference_model.learn_dead_zone, []
 

@@ -102,7 +102,7 @@ def observed(path, name, points) -> dict:
                         if a != b and not (a != a and b != b):
                             found[output].add(known)
                 fmu.set(known, value)
-                model.__dict__[known] = value
+                setattr(model, known, value)   # (a record's field is no dict entry)
     finally:
         fmu.close()
     return found

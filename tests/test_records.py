@@ -81,6 +81,10 @@ def test_the_slaves_are_their_models_records():
     assert issubclass(AdaptiveSlave, reference_model.LawVariables)
     assert issubclass(PlantSlave, sensors.MeasuredPlant)
     assert issubclass(sensors.MeasuredPlant, physics.PlantVariables)
+    # no constructor of their own: FMI 3's adapter comes after them in the slave's classes,
+    # and the slave's keyword arguments must reach it (fmu_common.core.model_of)
+    for record in (reference_model.LawVariables, sensors.MeasuredPlant, physics.PlantVariables):
+        assert "__init__" not in vars(record) and "__cinit__" not in vars(record), record
 
 
 def run_child(fmu_dir: Path) -> dict:
