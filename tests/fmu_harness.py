@@ -90,3 +90,31 @@ def started_in_process(cls, **params):
     slave.enter_initialization_mode()
     slave.exit_initialization_mode()
     return slave
+
+
+def started_with_references(cls, resources=None, **values):
+    """A slave class instantiated in this process (no binary, its resources folder if given),
+    ``values`` set in initialization mode, initialised; with its value references by name."""
+    slave = cls(instance_name="test", resources=None if resources is None else str(resources),
+                logger=None)
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    vr = {name: var.value_reference for name, (_, var) in slave._by_name.items()}
+    slave.set_real([vr[n] for n in values], [float(v) for v in values.values()])
+    slave.exit_initialization_mode()
+    return slave, vr
+
+
+def closed_loop(plant, pvr, ctrl, cvr, steps, dt=1e-3, each=None):
+    """The plant and a position controller (started slaves, their value references) stepped
+    ``steps`` times as a Gauss-Seidel master steps them: the measured outputs to the
+    controller, its step, its command to the plant, the plant's step; ``each()`` after each."""
+    for k in range(steps):
+        t = k * dt
+        ctrl.set_real([cvr[n] for n in ("x", "xdot", "p_L")],
+                      plant.get_real([pvr[n] for n in ("x_m", "xdot_m", "p_L_m")]))
+        assert ctrl.do_step(t, dt) is True
+        plant.set_real([pvr["v"]], ctrl.get_real([cvr["v"]]))
+        assert plant.do_step(t, dt) is True
+        if each is not None:
+            each()

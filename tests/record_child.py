@@ -18,7 +18,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 HERE = Path(__file__).resolve().parent
-sys.path[:0] = [str(HERE.parent)]
+sys.path[:0] = [str(HERE), str(HERE.parent)]
 
 DT = 1e-3
 NAMES = ("AgcPlant", "AdaptiveBacksteppingController")
@@ -38,32 +38,18 @@ def slave_class(fmu: Path):
     return getattr(module, name), folder / "resources"
 
 
-def started(cls, resources, **values):
-    slave = cls(instance_name="record", resources=str(resources), logger=None)
-    slave.setup_experiment(0.0)
-    slave.enter_initialization_mode()
-    vr = {name: var.value_reference for name, (_, var) in slave._by_name.items()}
-    slave.set_real([vr[n] for n in values], [float(v) for v in values.values()])
-    slave.exit_initialization_mode()
-    return slave, vr
-
-
 def loop(classes, checked=True, steps=300, ctrl_values=None, plant_values=None):
     """The closed loop on fresh slaves; their variables at the end (repr, bit for bit)."""
+    from fmu_harness import closed_loop, started_with_references
+
     (plant_cls, plant_res), (ctrl_cls, ctrl_res) = classes
-    plant, pvr = started(plant_cls, plant_res, x_quantum=1e-7, x_noise=5e-8, p_L_noise=4e4,
-                         **(plant_values or {}))
-    ctrl, cvr = started(ctrl_cls, ctrl_res, **(ctrl_values or {}))
+    plant, pvr = started_with_references(plant_cls, plant_res, x_quantum=1e-7, x_noise=5e-8,
+                                         p_L_noise=4e4, **(plant_values or {}))
+    ctrl, cvr = started_with_references(ctrl_cls, ctrl_res, **(ctrl_values or {}))
     if not checked:
         plant._checks_own_results = ctrl._checks_own_results = False
     ctrl.set_real([cvr["x_ref"]], [5e-4])
-    for k in range(steps):
-        t = k * DT
-        ctrl.set_real([cvr[n] for n in ("x", "xdot", "p_L")],
-                      plant.get_real([pvr[n] for n in ("x_m", "xdot_m", "p_L_m")]))
-        assert ctrl.do_step(t, DT) is True
-        plant.set_real([pvr["v"]], ctrl.get_real([cvr["v"]]))
-        assert plant.do_step(t, DT) is True
+    closed_loop(plant, pvr, ctrl, cvr, steps, DT)
     return plant, ctrl, {f"{who}.{k}": repr(v) for who, slave in (("plant", plant), ("ctrl", ctrl))
                          for k, v in slave._snapshot().items()}
 

@@ -7,6 +7,7 @@ import math
 from types import SimpleNamespace
 
 import pytest
+from fmu_harness import closed_loop, started_with_references
 
 from fmu_common.variables import defaults
 from fmu_controller import adaptive, reference_model
@@ -19,13 +20,7 @@ REALISTIC = sensors.SENSOR_SETS["realistic"]
 
 
 def started(cls, **values):
-    slave = cls(instance_name="test")
-    slave.setup_experiment(0.0)
-    slave.enter_initialization_mode()
-    vr = {name: var.value_reference for name, (_, var) in slave._by_name.items()}
-    slave.set_real([vr[n] for n in values], list(values.values()))
-    slave.exit_initialization_mode()
-    return slave, vr
+    return started_with_references(cls, **values)
 
 
 def loop(checked: bool, steps: int = 400):
@@ -37,14 +32,8 @@ def loop(checked: bool, steps: int = 400):
     plant._checks_own_results = ctrl._checks_own_results = checked
     ctrl.set_real([cvr["x_ref"]], [5e-4])
     rows = []
-    for k in range(steps):
-        t = k * DT
-        ctrl.set_real([cvr[n] for n in ("x", "xdot", "p_L")],
-                      plant.get_real([pvr[n] for n in ("x_m", "xdot_m", "p_L_m")]))
-        assert ctrl.do_step(t, DT) is True
-        plant.set_real([pvr["v"]], ctrl.get_real([cvr["v"]]))
-        assert plant.do_step(t, DT) is True
-        rows.append((plant._snapshot(), ctrl._snapshot()))
+    closed_loop(plant, pvr, ctrl, cvr, steps, DT,
+                each=lambda: rows.append((plant._snapshot(), ctrl._snapshot())))
     return rows
 
 

@@ -19,8 +19,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-
 from conftest import require_fmu
+
 from fmu_common.variables import defaults
 from fmu_controller import adaptive, reference_model
 from fmu_controller.controller_slave import AdaptiveSlave
