@@ -46,11 +46,17 @@ PYSTATE_SYMBOL = b"_ZN12_GLOBAL__N_17pyStateE"
 #: FMU under orchestrator.master.isolation) pin their library once; a library belongs to one FMU folder,
 #: so two copies never pin the same one.
 _PINNED: dict = {}
-#: binaries folder -> (path, inode) of the library pinned from it: an instance of an FMU whose
-#: library is pinned (every instance after the first, every fmi2Reset, which instantiates the
-#: slave class again) checks that file with one stat, not the process's whole memory map
-#: (/proc/self/maps: a millisecond in a process with numpy and scipy)
+#: binaries folder -> (path, (st_dev, st_ino)) of the library pinned from it: an instance of an
+#: FMU whose library is pinned (every instance after the first, every fmi2Reset, which
+#: instantiates the slave class again) checks that file with one stat, not the process's whole
+#: memory map (/proc/self/maps: a millisecond in a process with numpy and scipy). The file's
+#: own stat identity, not the map's inode, which an overlay file system may report otherwise.
 _PINNED_FROM: dict = {}
+
+
+def _file_id(path: str):
+    status = os.stat(path)
+    return status.st_dev, status.st_ino
 
 
 def restore_script_globals(frame) -> bool:
@@ -84,7 +90,7 @@ def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     pinned = _PINNED_FROM.get(binaries)
     if pinned is not None:
         try:
-            if os.stat(pinned[0]).st_ino == pinned[1]:  # the same file: pinned, still mapped
+            if _file_id(pinned[0]) == pinned[1]:  # the same file: pinned, still mapped
                 return ""
         except OSError:
             pass  # gone or replaced: look again
@@ -92,7 +98,7 @@ def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     if library is None:
         return ""
     if (library, inode) in _PINNED:
-        _PINNED_FROM[binaries] = (library, inode)
+        _remember(binaries, library)
         return ""
     value, size = _symbol(library, PYSTATE_SYMBOL)
     if value is None or size != 16:
@@ -109,8 +115,16 @@ def pin_interpreter_state(resources, instances_share_it: bool = False) -> str:
     handle = ctypes.CDLL(library, mode=os.RTLD_NOW | os.RTLD_NODELETE)
     use.value += 2
     _PINNED[library, inode] = handle
-    _PINNED_FROM[binaries] = (library, inode)
+    _remember(binaries, library)
     return ""
+
+
+def _remember(binaries: str, library: str) -> None:
+    """Note that the library of ``binaries`` is pinned (:data:`_PINNED_FROM`)."""
+    try:
+        _PINNED_FROM[binaries] = (library, _file_id(library))
+    except OSError:  # gone since it was mapped: the next instance looks in the map again
+        pass
 
 
 def _mapped_library(prefix: str):

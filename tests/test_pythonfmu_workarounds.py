@@ -72,18 +72,18 @@ def test_a_pinned_library_is_recognised_without_reading_the_memory_map(fmu_dir, 
     resources = str(Path(harness.unzipdir) / "resources")
     try:
         binaries = str(Path(harness.unzipdir).resolve() / "binaries") + "/"
-        library, inode = w._PINNED_FROM[binaries]
-        assert (library, inode) in w._PINNED
+        library, identity = w._PINNED_FROM[binaries]
+        assert [path for path, _ in w._PINNED if path == library] == [library]
 
         def no_scan(prefix):
             raise AssertionError("read /proc/self/maps for a library pinned before")
 
         monkeypatch.setattr(w, "_mapped_library", no_scan)
         assert w.pin_interpreter_state(resources) == ""   # every later instance, every reset
-        # a replaced file (another inode) is looked up again
-        w._PINNED_FROM[binaries] = (library, inode + 1)
+        # a replaced file (another identity) is looked up again
+        w._PINNED_FROM[binaries] = (library, (identity[0], identity[1] + 1))
         with pytest.raises(AssertionError, match="pinned before"):
             w.pin_interpreter_state(resources)
     finally:
-        w._PINNED_FROM[binaries] = (library, inode)
+        w._PINNED_FROM[binaries] = (library, identity)
         harness.close()
