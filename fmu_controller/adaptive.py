@@ -328,15 +328,15 @@ def update(s, p, x_ref, x, xdot, p_L, dt):
     if p["state_feedback"]:
         full_state.update(s, p, x_ref, x, xdot, p_L, dt)
         return None
-    return reference_model.sample_update(s, p, x_ref, x, p_L, dt)   # steps 1-7, plain numbers
+    return reference_model.sample_update(s, p, x_ref, x, xdot, p_L, dt)  # steps 1-7, numbers
 
 
 def update_for(p):
     """The function :func:`update` comes to with the parameters ``p``, for a caller that
     samples many times with them (the FMU's step: ``ControllerSlave.after_restore``): the
-    default path's sample (:func:`fmu_controller.reference_model.default_path`), or :func:`update`
-    itself for the full-state path."""
-    return update if p["state_feedback"] else reference_model.default_path
+    default path's sample (:func:`fmu_controller.reference_model.sample_update`), or
+    :func:`update` itself for the full-state path."""
+    return update if p["state_feedback"] else reference_model.sample_update
 
 
 #: The class a container of the law's variables may derive from: the default path's variables

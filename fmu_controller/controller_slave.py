@@ -89,5 +89,5 @@ class AdaptiveSlave(ControllerSlave, LawVariables):
     compiled), so that a sample of the default path copies them in and out in C instead of
     reading and writing 26 attributes of the instance dictionary, and reads its extra inputs
     ``F_load`` and ``k_load`` there too. Its other variables (the contract's inputs, which the
-    step reads as objects, and the full-state path's estimates) stay in the dictionary. To the FMI calls, the FMU
-    state and every other reader they are attributes like any other."""
+    step reads as objects, and the full-state path's estimates) stay in the dictionary. To the
+    FMI calls, the FMU state and every other reader they are attributes like any other."""

@@ -76,9 +76,7 @@ cdef void _learn(Sample S, Parameters P, s, double x, double p_L, double dt)
                dt_last=cython.double, F_load_f=cython.double, u_delivered=cython.double,
                win_volume=cython.double, win_branch=cython.double, kept=cython.bint,
                record=cython.bint, R=LawVariables, k_load=cython.double)
-cpdef sample_update(s, p, double x_ref, double x, double p_L, double dt)
-
-cpdef default_path(s, p, double x_ref, double x, xdot, double p_L, double dt)
+cpdef sample_update(s, p, double x_ref, double x, xdot, double p_L, double dt)
 
 @cython.locals(total=cython.double)
 cdef bint _finite(Sample S) except -1

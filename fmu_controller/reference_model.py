@@ -248,12 +248,14 @@ def _learn(S, P, s, x, p_L, dt):
     _restart_window(S, P, x, p_L)
 
 
-def sample_update(s, p, x_ref, x, p_L, dt):
+def sample_update(s, p, x_ref, x, xdot, p_L, dt):
     """The default path's sample at ``t`` (:func:`fmu_controller.adaptive.update` with
-    ``state_feedback = 0``; steps 1-7 of that module's docstring). ``s``: the controller's
-    variables, as a :class:`LawVariables` (the FMU's slave: copied in C) or any container
-    with instance attributes. All or nothing: returns the refusal of a sample whose result is
-    not finite (nothing of it written), else None."""
+    ``state_feedback = 0``; steps 1-7 of that module's docstring), with the laws' ``update``
+    signature (``xdot`` unused): what the controller FMU's step calls on the default path
+    (:func:`fmu_controller.adaptive.update_for`). ``s``: the controller's variables, as a
+    :class:`LawVariables` (the FMU's slave: copied in C) or any container with instance
+    attributes. All or nothing: returns the refusal of a sample whose result is not finite
+    (nothing of it written), else None."""
     P = parameters(p)
     if dt != P.sample_dt:
         _discretise(P, dt)
@@ -328,13 +330,6 @@ def sample_update(s, p, x_ref, x, p_L, dt):
     if not _same(S.win_branch, win_branch):
         st["win_branch"] = S.win_branch
     return None
-
-
-def default_path(s, p, x_ref, x, xdot, p_L, dt):
-    """:func:`sample_update` with the signature of the laws' ``update`` (``xdot`` unused): what
-    the controller FMU's step calls on the default path (:func:`fmu_controller.adaptive.
-    update_for`), one call where ``adaptive.update`` adds a Python call and a lookup."""
-    return sample_update(s, p, x_ref, x, p_L, dt)
 
 
 def _same(a, b):

@@ -31,7 +31,7 @@ cpdef Plant plant(params)
 cpdef tuple advance(x, u, double dt, params)
 
 @cython.locals(P=Plant, refusal=object)
-cpdef step(s, double dt, params, measure=*)
+cpdef step(s, double dt, params)
 @cython.locals(P=Plant, R=PlantVariables, x=cython.double, xdot=cython.double,
                p_L=cython.double, z=cython.double, v=cython.double, F_load=cython.double,
                k_load=cython.double, x_load=cython.double, dz_u=cython.double,

@@ -425,27 +425,23 @@ def advance(x, u, dt, params):
     return P.end_x, P.end_xdot, P.end_p_L, P.end_z
 
 
-def step(s, dt, params, measure=None):
+def step(s, dt, params):
     """One communication step of the plant held on the attribute container ``s``: its state
     ``x``, ``xdot``, ``p_L``, ``z`` advanced over ``dt`` with its inputs ``v``, ``F_load``,
     ``k_load``, ``x_load`` held (:func:`advance`), then the output map ``F_f``, ``u``, ``q_L``
     (:func:`output_values`): :func:`integrate`, then :func:`commit`. On a :class:`Plant` (built
-    once) nothing but the container's attributes is a Python object.
-
-    ``measure``, when given, samples the new state before anything of the plant is written:
-    ``measure(s, x, xdot, p_L, dt)`` (:meth:`fmu_plant.sensors.Sensors.measure`), which
-    returns a refusal or None, like this function. All or nothing: the plant FMU's step.
+    once) nothing but the container's attributes is a Python object. All or nothing; the plant
+    FMU's step, with its sensors' sample between the two, is
+    :func:`fmu_plant.sensors.measured_step`.
 
     Returns
     -------
     str or None
-        Why the step was refused (:class:`StepRefused`, a result that is not finite, or
-        ``measure``'s refusal; ``s`` is then unchanged), or None.
+        Why the step was refused (:class:`StepRefused`, or a result that is not finite; ``s``
+        is then unchanged), or None.
     """
     P = plant(params)
     refusal = integrate(s, dt, P)
-    if refusal is None and measure is not None:
-        refusal = measure(s, P.end_x, P.end_xdot, P.end_p_L, dt)
     if refusal is None:
         commit(s, P)
     return refusal

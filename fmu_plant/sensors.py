@@ -101,7 +101,6 @@ OUTPUTS = (
 )
 
 
-
 class MeasuredPlant(PlantVariables):
     """The plant FMU's variables as fields of one record (C doubles when compiled:
     ``sensors.pxd``): the plant's (:class:`fmu_plant.physics.PlantVariables`) and the
@@ -113,6 +112,7 @@ class MeasuredPlant(PlantVariables):
 #: The class a container of the plant's and the sensors' variables may derive from (their C
 #: fields, compiled), as the plant FMU's slave does.
 RECORD = MeasuredPlant
+
 
 #: Shortest time between two samples of non-ideal sensors [s]: a communication point closer to
 #: the last sample holds it (module docstring). A constant of the measurement model, not a
@@ -203,8 +203,9 @@ def measured_step(s, current_time, step_size):
     (:func:`fmu_plant.physics.integrate`, nothing written), the sample of the new state by its
     sensors ``s._sensors`` (:meth:`Sensors.measure`, written only when finite), then the state
     written (:func:`fmu_plant.physics.commit`); a refusal at either leaves every variable as it
-    was. :func:`fmu_plant.physics.step` with ``measure``, as one compiled function whose calls
-    are C calls (no Python call with boxed arguments), bound as the method."""
+    was. One compiled function whose calls are C calls (no Python call with boxed arguments),
+    bound as the method; a container other than the slave needs ``params`` and ``_sensors``
+    too."""
     P = s.params
     refusal = integrate(s, step_size, P)
     if refusal is None:

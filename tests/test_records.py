@@ -62,7 +62,7 @@ def test_the_law_on_its_record_gives_the_samples_of_a_namespace():
 
 def test_the_plant_on_its_record_gives_the_steps_of_a_namespace():
     values = dict(physics.DEFAULTS, **defaults(sensors.PARAMETERS))
-    P, measure = physics.Plant(values), sensors.Sensors(values).measure
+    P, S = physics.Plant(values), sensors.Sensors(values)
     names = {spec.name: spec.start for spec in sensors.STATES + sensors.OUTPUTS}
     names.update(dict.fromkeys(physics.OUTPUT_NAMES, 0.0), v=0.0, F_load=1e5, k_load=1e8,
                  x_load=1e-4)   # every input read
@@ -70,10 +70,12 @@ def test_the_plant_on_its_record_gives_the_steps_of_a_namespace():
     for name, value in names.items():
         setattr(record, name, value)
     plain = SimpleNamespace(**names)
+    for s in (record, plain):   # what the plant FMU's step reads besides its variables
+        s.params, s._sensors = P, S
     for k in range(300):
         for s in (record, plain):
             s.v = 2.0 * math.sin(k / 20.0)
-            assert physics.step(s, DT, P, measure) is None
+            assert sensors.measured_step(s, k * DT, DT) is None
         assert [getattr(record, n) for n in names] == [getattr(plain, n) for n in names], k
 
 
